@@ -1,0 +1,72 @@
+# aidnav — top-level build. `make help` lists the targets.
+#
+# Layers: lib/ (C99 core, strict flags, no heap, no I/O) -> tools/ -> tests/.
+# Every module adds itself through a fragment in mk/*.mk, which appends to
+# TEST_SUITES (targets that run one test suite and leave its counts in
+# build/test-results/), BINS (programs under build/bin), BENCHES and HELP_LINES.
+
+SHELL      := /bin/bash
+BUILD      := build
+VENV       := .venv
+PY         := $(CURDIR)/$(VENV)/bin/python
+RESULTS    := $(BUILD)/test-results
+CC         ?= cc
+CXX        ?= c++
+AR         ?= ar
+
+# The core is compiled with stricter flags than anything else (STYLE.md).
+CORE_WARN  := -std=c99 -pedantic -Wall -Wextra -Wconversion -Wshadow \
+              -Wdouble-promotion -Wstrict-prototypes -Wmissing-prototypes \
+              -Wcast-qual -Wundef -Wpointer-arith -Werror
+CORE_CFLAGS ?= -O2 -g $(CORE_WARN)
+# Tests, tools and generated code: warnings on, not -pedantic.
+TEST_CFLAGS ?= -std=c11 -O1 -g -Wall -Wextra -Ilib
+TOOL_CFLAGS ?= -std=c11 -O2 -g -Wall -Wextra -Ilib
+SAN_FLAGS  := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined
+
+TEST_SUITES :=
+BINS        :=
+BENCHES     :=
+HELP_LINES  :=
+
+.PHONY: all deps test bench demo help clean
+all: $(BUILD)/libaidnav.a
+
+include $(sort $(wildcard mk/*.mk))
+
+all: $(BINS)
+
+help:
+	@echo "aidnav make targets:"
+	@echo "  make deps            install what is missing (Debian packages, pinned .venv)"
+	@echo "  make                 build build/libaidnav.a and the tools under build/bin"
+	@echo "  make test            every C, C++ and Python test; ends with 'N passed, N failed'"
+	@echo "  make bench           benchmarks; tables on stdout, JSON under build/bench/"
+	@echo "  make demo            simulate the paper's run, smooth it, report"
+	@echo "  make clean           remove build/"
+	@for l in $(HELP_LINES); do echo "  $$l" | tr '~' ' '; done
+
+# `make deps`: Debian packages (only the missing ones) and the project .venv.
+deps: $(BUILD)/.deps-apt $(VENV)/.stamp
+$(BUILD)/.deps-apt: tools/deps-apt.sh
+	@mkdir -p $(BUILD)
+	bash tools/deps-apt.sh
+	@touch $@
+$(VENV)/.stamp: requirements.txt
+	test -x $(VENV)/bin/python || python3 -m venv $(VENV)
+	$(VENV)/bin/pip install --disable-pip-version-check -q -r requirements.txt
+	@touch $@
+
+# Each suite leaves build/test-results/<name>.txt ("passed N failed M") or a
+# JUnit XML; a suite that crashed before writing counts as one failure.
+test: deps
+	@rm -rf $(RESULTS); mkdir -p $(RESULTS)
+	@for s in $(TEST_SUITES); do \
+	  $(MAKE) --no-print-directory $$s || echo "suite $$s: exited non-zero" >> $(RESULTS)/_crashed.log; \
+	done
+	@$(PY) tests/summarize.py $(RESULTS)
+
+bench: deps $(BENCHES)
+
+clean:
+	rm -rf $(BUILD)

@@ -1,0 +1,271 @@
+/*
+ * aidnav.h — the navigator: HUGIN-style aided navigation for an underwater
+ * vehicle (Gade & Jalving, FFI), the top layer of aidnav's C99 core.
+ *
+ * Feed it the vehicle's sensor samples (MRU attitude and rates, compass, DVL,
+ * depth) and the position fixes (DGPS + HiPAP), one call per sample, in
+ * non-decreasing time order and in any interleaving.  It integrates the two
+ * computed quantities (dead-reckoned position, gyro heading), runs the
+ * 7-state error-state Kalman filter of the paper, saves one fixed-size record
+ * per filter step to the storage the caller provides, and after the mission
+ * runs the Rauch–Tung–Striebel pass and delivers the smoothed solutions in
+ * time order through a callback.  docs/MODEL.md states the algorithm
+ * exactly; nav7.h holds the model's matrices.
+ *
+ * Memory and I/O: aidnav_t is a complete struct of fixed size
+ * (sizeof(aidnav_t), about 5 KB); the caller allocates it.  The core never
+ * allocates, never does I/O and has no global state; storage is reached only
+ * through the lkf_storage_t callbacks (memory: aidnav_store_mem.h, file:
+ * aidnav_store_file.h).  Not thread-safe per object; distinct objects are
+ * independent.
+ *
+ * Failure: every function returns an aidnav_status_t (AIDNAV_OK = 0).  A call
+ * that fails — a non-finite or out-of-range sample, time going backwards,
+ * storage failure — leaves the aidnav_t byte-identical to what it was before
+ * the call (tested).  A fix rejected by the innovation gate is not a failure:
+ * it returns AIDNAV_OK and reports its NIS in aidnav_fix_result_t.
+ *
+ * Units: SI, angles in radians, latitude/longitude in radians, time as int64
+ * microseconds (utime, the time of validity of the sample).  Frames: NED
+ * navigation frame, body x forward, y starboard, z down.  Positions are
+ * metres north/east of the mission origin.
+ *
+ * Storage record (300 bytes, AIDNAV_RECORD_SIZE): the lkf record of lkf.h
+ * with n = 7 and 20 user bytes.  The state stored is the *estimate form* of
+ * the paper's error state (an exact affine change of variables, see
+ * nav7.h): x = [p_N, p_E, psi, b_g, c_psi, c_N, c_E] with p = p_DR - dp,
+ * psi = psi_g - dpsi, so that smoothing needs no dead-reckoning history.  User
+ * bytes of record k (little-endian as the machine writes them):
+ *     float    u[3]    transition offset from step k-1 to k: the increments
+ *                      of p_DR north, east (m) and psi_g (rad), as rounded
+ *                      to float and used by the filter itself
+ *     uint64   word    bits 0-39: dt_us, the step length t_k - t_{k-1} (us);
+ *                      bits 40-55: the share of the step without DVL bottom
+ *                      lock, in 1/65535; bits 56-63: AIDNAV_F_* flags & 0xff
+ * Record 0 is the initialisation (dt_us = 0).
+ */
+#ifndef AIDNAV_AIDNAV_H
+#define AIDNAV_AIDNAV_H
+
+#include <stdint.h>
+#include "lkf.h"
+#include "nav7.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define AIDNAV_USER_BYTES 20
+#define AIDNAV_RECORD_SIZE LKF_RECORD_SIZE(NAV7_N, AIDNAV_USER_BYTES)
+/* Format of the storage records; bumped whenever their meaning changes. */
+#define AIDNAV_RECORD_VERSION 1u
+
+typedef enum {
+    AIDNAV_OK = 0,
+    AIDNAV_E_ARG,          /* NULL pointer or bad configuration */
+    AIDNAV_E_NONFINITE,    /* a sample field is NaN or infinite */
+    AIDNAV_E_RANGE,        /* a sample field is out of its physical range */
+    AIDNAV_E_TIME,         /* utime earlier than the previous sample's */
+    AIDNAV_E_GAP,          /* step longer than 2^40 us (12.7 days) */
+    AIDNAV_E_STORAGE,      /* the storage callback failed */
+    AIDNAV_E_NOT_INIT,     /* no filter yet (no fix with heading seen) */
+    AIDNAV_E_NUMERIC,      /* a covariance lost positive definiteness */
+    AIDNAV_E_CALLBACK      /* the solution callback asked to stop */
+} aidnav_status_t;
+
+const char *aidnav_status_str(aidnav_status_t s);
+
+/* Solution and record flags (the low 8 are also kept in each record). */
+enum {
+    AIDNAV_F_NO_BOTTOM_LOCK = 1u << 0, /* DVL without bottom lock in this step */
+    AIDNAV_F_FIX_USED       = 1u << 1, /* a fix was applied in this step */
+    AIDNAV_F_FIX_REJECTED   = 1u << 2, /* a fix was rejected by the gate */
+    AIDNAV_F_RECOVERY       = 1u << 3, /* gate recovery after a run of rejections */
+    AIDNAV_F_HEADING_USED   = 1u << 4, /* a compass heading was applied */
+    AIDNAV_F_NO_FIX         = 1u << 5, /* no fix applied for > fix_timeout */
+    AIDNAV_F_NO_ATTITUDE    = 1u << 6, /* no MRU sample for > attitude_timeout */
+    AIDNAV_F_PROPAGATE_ONLY = 1u << 7, /* step without any measurement */
+    AIDNAV_F_SMOOTHED       = 1u << 8  /* solution from the RTS pass */
+};
+
+/* Every parameter; aidnav_config_default() gives docs/MODEL.md §9. */
+typedef struct {
+    nav7_params_t model;           /* error model (nav7.h) */
+    double declination;            /* rad, east positive: true = magnetic + decl */
+    double lever_dvl[3];           /* m, body: DVL from the reference point */
+    double lever_transponder[3];   /* m, body: HiPAP transponder */
+    double fix_white_a;            /* m: fix white sigma = sqrt(a^2 + (k*slant)^2) */
+    double fix_white_k;            /* per m of slant range */
+    double gate_probability;       /* chi-square quantile of the fix gate, (0,1) */
+    int gate_reset;                /* consecutive rejections before recovery, >= 1 */
+    double max_step;               /* s: longest step without a measurement */
+    double dvl_timeout;            /* s: DVL older than this = no bottom lock */
+    double fix_timeout;            /* s: flag AIDNAV_F_NO_FIX after this */
+    double attitude_timeout;       /* s: flag AIDNAV_F_NO_ATTITUDE after this */
+    int use_origin;                /* 1: origin below; 0: the first fix */
+    double origin_latitude;        /* rad */
+    double origin_longitude;       /* rad */
+} aidnav_config_t;
+
+/* Samples (plain C structs; the tools convert LCM messages to these). */
+typedef struct {
+    int64_t utime;
+    double roll;                   /* rad, Euler ZYX, |roll| < pi */
+    double pitch;                  /* rad, |pitch| < pi/2 - 0.01 */
+    double rate[3];                /* rad/s, body rate relative inertial space */
+} aidnav_attitude_t;
+
+typedef struct {
+    int64_t utime;
+    double heading;                /* rad, magnetic, any value (wrapped) */
+} aidnav_heading_t;
+
+typedef struct {
+    int64_t utime;
+    double velocity[3];            /* m/s, body frame, over ground, |v| < 20 */
+    int bottom_lock;               /* 0: no bottom lock (velocity ignored) */
+} aidnav_dvl_t;
+
+typedef struct {
+    int64_t utime;
+    double depth;                  /* m, positive down, -100 < d < 12000 */
+} aidnav_depth_t;
+
+typedef struct {
+    int64_t utime;
+    double latitude;               /* rad, of the transponder */
+    double longitude;              /* rad */
+    double depth;                  /* m, <= 0: unknown */
+    double slant_range;            /* m, <= 0: unknown (then depth is used) */
+    double sigma_north;            /* m, white 1-sigma; <= 0: use the model */
+    double sigma_east;             /* m */
+} aidnav_fix_t;
+
+/* What happened to a fix. */
+typedef struct {
+    int used_for_init;             /* 1: it initialised the filter */
+    int accepted;                  /* 1: applied (also after a recovery) */
+    int recovery;                  /* 1: applied by the gate recovery */
+    double nis;                    /* normalised innovation squared (2 dof) */
+    double threshold;              /* gate threshold it was tested against */
+    double innovation[2];          /* m, north/east: measured - predicted */
+    double sigma[2];               /* m, white sigma used, north/east */
+} aidnav_fix_result_t;
+
+typedef struct {
+    int64_t utime;
+    double north, east;            /* m from the origin */
+    double latitude, longitude;    /* rad */
+    double heading;                /* rad, true, [0, 2pi) */
+    double sigma_north, sigma_east;/* m, 1 sigma */
+    double cov_north_east;         /* m^2 */
+    double sigma_heading;          /* rad */
+    double compass_error;          /* rad: estimated colored compass error */
+    double gyro_error;             /* rad/s: estimated colored gyro error */
+    double fix_error_north;        /* m: estimated colored fix error */
+    double fix_error_east;         /* m */
+    double sigma_compass_error;    /* rad */
+    uint32_t flags;                /* AIDNAV_F_* */
+} aidnav_solution_t;
+
+/* Dead reckoning (the computed quantities, no filter correction). */
+typedef struct {
+    int64_t utime;
+    double north, east;            /* m: p_DR */
+    double latitude, longitude;    /* rad */
+    double heading_compass;        /* rad, true, held compass heading */
+    double heading_gyro;           /* rad, true, psi_g wrapped to [0, 2pi) */
+    double roll, pitch;            /* rad, held MRU values */
+    double depth;                  /* m, held */
+    double velocity_north, velocity_east; /* m/s, held v_n */
+    uint32_t flags;
+} aidnav_deadreckon_t;
+
+typedef struct {
+    uint64_t attitude, heading, dvl, depth, fix;   /* samples accepted */
+    uint64_t rejected_samples;     /* samples refused with an error status */
+    uint64_t fixes_used, fixes_rejected, gate_recoveries;
+    uint64_t headings_used;
+    uint64_t steps;                /* records written so far (incl. pending) */
+    double nolock_time;            /* s without DVL bottom lock since init */
+    int consecutive_rejections;
+} aidnav_counters_t;
+
+/* Callback receiving smoothed solutions in time order; non-zero stops. */
+typedef int (*aidnav_solution_fn)(void *ctx, const aidnav_solution_t *s);
+
+/* The navigator.  Treat as opaque; read it through the functions below. */
+typedef struct {
+    aidnav_config_t cfg;
+    double gate_threshold;
+    nav7_const_t mc;               /* step-independent model constants */
+    lkf_storage_t store;
+    int initialised;
+    int have_attitude, have_heading, have_dvl, have_depth;
+    int dvl_lock;                  /* latest DVL sample had bottom lock */
+    int64_t t_prev;                /* time of the latest sample */
+    int64_t t_step;                /* time of the current (pending) step */
+    int64_t t_init;
+    int64_t t_attitude, t_dvl, t_last_fix_used;
+    double origin_lat, origin_lon;
+    double RM0, RN0;               /* WGS-84 radii at the origin */
+    /* held sensor values */
+    double roll, pitch, rate[3], heading_c, vel_b[3], depth;
+    double v_n[2], psi_dot;
+    /* computed quantities */
+    double p_dr[2], psi_g;
+    double p_model[2], psi_model;  /* sums of the float-rounded increments */
+    double p_step[2], psi_step;    /* p_model, psi_model at the last step */
+    double nolock_step;            /* s without bottom lock in this step */
+    uint32_t step_flags;           /* flags of the pending step */
+    uint8_t step_user[AIDNAV_USER_BYTES]; /* user bytes of the pending step */
+    lkf_t kf;
+    aidnav_counters_t count;
+    lkf_rts_t rts;
+} aidnav_t;
+
+void aidnav_config_default(aidnav_config_t *cfg);
+/* Checks a configuration; AIDNAV_OK or AIDNAV_E_ARG. */
+aidnav_status_t aidnav_config_check(const aidnav_config_t *cfg);
+
+/* Start a navigator writing its records through `store` (copied). */
+aidnav_status_t aidnav_init(aidnav_t *nav, const aidnav_config_t *cfg,
+                            const lkf_storage_t *store);
+
+aidnav_status_t aidnav_attitude(aidnav_t *nav, const aidnav_attitude_t *s);
+aidnav_status_t aidnav_heading(aidnav_t *nav, const aidnav_heading_t *s);
+aidnav_status_t aidnav_dvl(aidnav_t *nav, const aidnav_dvl_t *s);
+aidnav_status_t aidnav_depth(aidnav_t *nav, const aidnav_depth_t *s);
+/* res may be NULL. */
+aidnav_status_t aidnav_fix(aidnav_t *nav, const aidnav_fix_t *s,
+                           aidnav_fix_result_t *res);
+
+/* Current filtered solution at the latest filter step. */
+aidnav_status_t aidnav_solution(const aidnav_t *nav, aidnav_solution_t *out);
+/* Filtered solution extrapolated with the dead reckoning to the latest
+ * sample time (what an onboard consumer wants between steps). */
+aidnav_status_t aidnav_solution_now(const aidnav_t *nav, aidnav_solution_t *out);
+aidnav_status_t aidnav_deadreckon(const aidnav_t *nav, aidnav_deadreckon_t *out);
+const aidnav_counters_t *aidnav_counters(const aidnav_t *nav);
+
+/* Number of records the mission will have after aidnav_finish. */
+uint64_t aidnav_record_count(const aidnav_t *nav);
+
+/* Write the pending (last) record.  Call once after the last sample. */
+aidnav_status_t aidnav_finish(aidnav_t *nav);
+
+/*
+ * After aidnav_finish: the RTS pass over the records (in place), then the
+ * smoothed solutions in time order through `cb`.  The records then hold
+ * smoothed estimates; calling it twice is AIDNAV_E_ARG.
+ */
+aidnav_status_t aidnav_smooth(aidnav_t *nav, aidnav_solution_fn cb, void *ctx);
+
+/* Local metres <-> latitude/longitude about the navigator's origin. */
+void aidnav_to_latlon(const aidnav_t *nav, double north, double east,
+                      double *lat, double *lon);
+
+#ifdef __cplusplus
+}
+#endif
+#endif /* AIDNAV_AIDNAV_H */

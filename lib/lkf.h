@@ -1,0 +1,231 @@
+/*
+ * lkf.h — generic fixed-size linear Kalman filter and Rauch–Tung–Striebel
+ * smoother (the bottom layer of aidnav's core).
+ *
+ * The filter knows only matrices: a transition F (sparse, given as its
+ * non-zero entries), a process noise Q (packed symmetric), an optional
+ * transition offset u, observation rows H (sparse), a measurement noise R and
+ * an optional observation offset d:
+ *
+ *     x_k = F_k x_{k-1} + u_k + w_k,      w_k ~ N(0, Q_k)
+ *     z_k = H_k x_k + d_k + v_k,           v_k ~ N(0, R_k)
+ *
+ * and a storage interface through which the forward pass saves one
+ * fixed-size record per step and the RTS pass reads them back in reverse.
+ * It knows nothing of navigation; the 7-state model (nav7.h) sits on top.
+ *
+ * Memory: sizes are compile-time maxima (LKF_NMAX states, LKF_MMAX rows per
+ * vector update, LKF_USER_MAX opaque bytes per record).  Every object is a
+ * complete struct the caller allocates (statically, on the stack, anywhere);
+ * nothing here allocates, does I/O or keeps global state.  Functions are
+ * re-entrant; an object must not be used from two threads at once.
+ *
+ * Failure: every function returns an lkf_status_t (LKF_OK = 0).  A call that
+ * fails leaves its lkf_t byte-identical to what it was before the call.
+ *
+ * Numerics: updates are sequential scalar Joseph-form updates
+ * P+ = (I - K h) P (I - K h)' + K r K', evaluated exploiting the sparsity of
+ * h, with P kept exactly symmetric (only the upper triangle is computed and
+ * mirrored).  A correlated R is whitened with its Cholesky factor first.
+ * No explicit inverse is formed anywhere: S^-1 and P_pred^-1 are Cholesky
+ * solves.
+ *
+ * Storage record k (see lkf_store / lkf_load), little or native endian as the
+ * machine writes doubles, size lkf_record_size(n, user_bytes):
+ *
+ *     double x[n]              estimate of step k after its updates
+ *     double P[n(n+1)/2]       its covariance, upper triangle row by row
+ *                              (P00 P01 .. P0n-1 P11 P12 .. Pn-1n-1)
+ *     uint8  user[user_bytes]  opaque to lkf: whatever the caller needs to
+ *                              rebuild the transition INTO step k (F_k, Q_k,
+ *                              u_k) in the backward pass
+ *
+ * RTS indexing (the classic bug, stated once): record k holds the FILTERED
+ * x_f(k), P_f(k) of step k and the user bytes describing the transition from
+ * step k-1 to step k.  The backward pass smoothing step k therefore reads
+ * record k for x_f(k), P_f(k) and asks the caller's transition callback for
+ * F_{k+1}, Q_{k+1}, u_{k+1} from the user bytes of record k+1.  lkf_smooth
+ * overwrites x and P of each record with the SMOOTHED x_s(k), P_s(k) (the user
+ * bytes are kept), so the caller can then read the smoothed solution forward
+ * in time order with lkf_load.  Record N-1 is left as it is: its smoothed
+ * estimate equals its filtered one.
+ *
+ * Example (a constant-velocity model, 1 m position measurements):
+ *
+ *     lkf_t kf;  double x0[2] = {0, 1}, P0[4] = {100, 0, 0, 100};
+ *     lkf_sparse_t F = {0};  double Q[3] = {1e-3, 1e-3, 1e-2};   // packed
+ *     lkf_sparse_add(&F, 0, 0, 1.0); lkf_sparse_add(&F, 0, 1, 0.1);
+ *     lkf_sparse_add(&F, 1, 1, 1.0);
+ *     lkf_row_t h = {0};  lkf_row_add(&h, 0, 1.0);
+ *     lkf_init(&kf, 2, 0, x0, P0);
+ *     for (k = 1; k < N; k++) {
+ *         lkf_store(&kf, &store, k - 1, NULL, 0);   // commit step k-1
+ *         lkf_predict(&kf, &F, Q, NULL);
+ *         lkf_update_scalar(&kf, &h, z[k], 0.0, 1.0, NULL);
+ *     }
+ *     lkf_store(&kf, &store, N - 1, NULL, 0);
+ *     lkf_smooth(&ws, &store, 2, 0, N, const_transition, &F);  // in place
+ *     for (k = 0; k < N; k++) lkf_load(&store, 2, 0, k, xs, Ps, NULL);
+ */
+#ifndef AIDNAV_LKF_H
+#define AIDNAV_LKF_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#ifndef LKF_NMAX
+#define LKF_NMAX 8                       /* maximum state dimension */
+#endif
+#ifndef LKF_MMAX
+#define LKF_MMAX 4                       /* maximum rows per vector update */
+#endif
+#ifndef LKF_USER_MAX
+#define LKF_USER_MAX 32                  /* maximum opaque bytes per record */
+#endif
+#define LKF_NNZ_MAX (LKF_NMAX * LKF_NMAX)
+/* Number of elements of a packed symmetric n x n matrix. */
+#define LKF_NPACK(n) ((n) * ((n) + 1) / 2)
+/* Size in bytes of one storage record; usable in constant expressions. */
+#define LKF_RECORD_SIZE(n, user_bytes) \
+    (8u * (unsigned)((n) + LKF_NPACK(n)) + (unsigned)(user_bytes))
+#define LKF_RECORD_MAX LKF_RECORD_SIZE(LKF_NMAX, LKF_USER_MAX)
+
+typedef enum {
+    LKF_OK = 0,
+    LKF_E_ARG,          /* bad dimension, index or NULL pointer */
+    LKF_E_NONFINITE,    /* an input was NaN or infinite */
+    LKF_E_NOT_PD,       /* a matrix that must be positive definite is not */
+    LKF_E_STORAGE,      /* the storage callback reported a failure */
+    LKF_E_CALLBACK      /* the transition callback reported a failure */
+} lkf_status_t;
+
+const char *lkf_status_str(lkf_status_t s);
+
+/* A sparse matrix as its non-zero entries (coordinate form). */
+typedef struct {
+    int nnz;
+    uint8_t row[LKF_NNZ_MAX];
+    uint8_t col[LKF_NNZ_MAX];
+    double val[LKF_NNZ_MAX];
+} lkf_sparse_t;
+
+/* One sparse observation row h (1 x n). */
+typedef struct {
+    int nnz;
+    uint8_t idx[LKF_NMAX];
+    double val[LKF_NMAX];
+} lkf_row_t;
+
+/* Append an entry; returns LKF_E_ARG when full or out of range. */
+lkf_status_t lkf_sparse_add(lkf_sparse_t *F, int row, int col, double v);
+lkf_status_t lkf_row_add(lkf_row_t *h, int idx, double v);
+
+/* Filter state. All fields may be read; change them only through lkf_*. */
+typedef struct {
+    int n;                               /* state dimension, 1..LKF_NMAX */
+    double x[LKF_NMAX];                  /* estimate */
+    double P[LKF_NMAX][LKF_NMAX];        /* covariance, exactly symmetric */
+} lkf_t;
+
+/* What a scalar update did (pass NULL if not wanted). */
+typedef struct {
+    double innovation;                   /* nu = z - (h x + d) */
+    double innovation_var;               /* S = h P h' + r */
+    double test_ratio;                   /* nu^2 / S (the scalar NIS) */
+} lkf_update_info_t;
+
+/*
+ * Storage interface.  Rules:
+ *  1. write(ctx, k, rec, size) stores `size` bytes as record k and returns 0
+ *     on success, non-zero on failure.  size is the same for every call.
+ *  2. read(ctx, k, rec, size) fills `rec` with record k as last written and
+ *     returns 0, or non-zero on failure (e.g. k never written).
+ *  3. The forward pass writes records 0, 1, 2, ... in order, and may rewrite
+ *     the last one; the backward pass reads N-1 down to 0 and rewrites each
+ *     record it has read.
+ *  4. The callbacks must not call back into lkf.
+ */
+typedef struct {
+    void *ctx;
+    int (*write)(void *ctx, uint64_t k, const uint8_t *rec, size_t size);
+    int (*read)(void *ctx, uint64_t k, uint8_t *rec, size_t size);
+} lkf_storage_t;
+
+/*
+ * Transition callback for the backward pass: fill F (cleared by the caller),
+ * Q (packed, n(n+1)/2) and u (n; zero-filled by the caller) of the transition
+ * INTO the step whose record carries `user`.  Return 0, or non-zero on
+ * failure.
+ */
+typedef int (*lkf_transition_fn)(void *ctx, const uint8_t *user,
+                                 lkf_sparse_t *F, double *Q, double *u);
+
+/* Workspace of the backward pass (caller-allocated, about 3 KB). */
+typedef struct {
+    double xs[LKF_NMAX];                 /* x_s(k+1) */
+    double Ps[LKF_NMAX][LKF_NMAX];       /* P_s(k+1) */
+    double FP[LKF_NMAX][LKF_NMAX];       /* F P_f(k), then C' */
+    double Pp[LKF_NMAX][LKF_NMAX];       /* P_p(k+1), then its Cholesky factor */
+    double D[LKF_NMAX][LKF_NMAX];        /* P_s(k+1) - P_p(k+1), then C D */
+    uint8_t rec[LKF_RECORD_MAX];         /* record k */
+    uint8_t user_next[LKF_USER_MAX];     /* user bytes of record k+1 */
+} lkf_rts_t;
+
+size_t lkf_record_size(int n, size_t user_bytes);
+
+/* x0 (n) and P0 (n x n row-major, symmetric positive definite). */
+lkf_status_t lkf_init(lkf_t *kf, int n, const double *x0, const double *P0);
+
+/* x = F x + u; P = F P F' + Q.  Q packed (n(n+1)/2), u may be NULL. */
+lkf_status_t lkf_predict(lkf_t *kf, const lkf_sparse_t *F, const double *Q,
+                         const double *u);
+
+/* Scalar update with z = h x + d + v, v ~ N(0, r), r > 0. */
+lkf_status_t lkf_update_scalar(lkf_t *kf, const lkf_row_t *h, double z,
+                               double d, double r, lkf_update_info_t *info);
+
+/*
+ * Innovation of an m-row measurement without changing the filter:
+ * nu = z - (H x + d) (d may be NULL), S = H P H' + R (R m x m row-major),
+ * nis = nu' S^-1 nu.  nu, S may be NULL.  Used for gating.
+ */
+lkf_status_t lkf_innovation(const lkf_t *kf, int m, const lkf_row_t *H,
+                            const double *z, const double *d, const double *R,
+                            double *nu, double *S, double *nis);
+
+/* m-row update (R m x m, symmetric positive definite; d may be NULL). */
+lkf_status_t lkf_update(lkf_t *kf, int m, const lkf_row_t *H, const double *z,
+                        const double *d, const double *R);
+
+/* Add a symmetric positive semi-definite packed matrix to P (inflation). */
+lkf_status_t lkf_add_cov(lkf_t *kf, const double *Qpacked);
+
+/* Serialise x, P and `user` (user_bytes, may be NULL = zeros) as record k. */
+lkf_status_t lkf_store(const lkf_t *kf, const lkf_storage_t *st, uint64_t k,
+                       const void *user, size_t user_bytes);
+
+/* Read record k: x (n), P (n x n row-major, may be NULL), user (may be NULL). */
+lkf_status_t lkf_load(const lkf_storage_t *st, int n, size_t user_bytes,
+                      uint64_t k, double *x, double *P, void *user);
+
+/*
+ * RTS backward pass over records 0..nrec-1, in place (see the header
+ * comment for the indexing).  On failure the records already rewritten are
+ * smoothed and the rest filtered; the caller should treat the storage as
+ * unusable.
+ */
+lkf_status_t lkf_smooth(lkf_rts_t *ws, const lkf_storage_t *st, int n,
+                        size_t user_bytes, uint64_t nrec,
+                        lkf_transition_fn transition, void *ctx);
+
+/* Cholesky factor of an n x n SPD matrix (lower, in place, upper zeroed). */
+lkf_status_t lkf_cholesky(double A[LKF_NMAX][LKF_NMAX], int n);
+
+#ifdef __cplusplus
+}
+#endif
+#endif /* AIDNAV_LKF_H */

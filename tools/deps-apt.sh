@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Install the Debian packages aidnav needs, only those that are missing.
+set -euo pipefail
+pkgs=(build-essential libeigen3-dev gcc-arm-none-eabi libnewlib-arm-none-eabi
+      valgrind libglib2.0-0 libglib2.0-dev libinih-dev libcmocka-dev
+      python3-venv iproute2 util-linux)
+missing=()
+for p in "${pkgs[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -eq 0 ]; then exit 0; fi
+echo "deps: installing ${missing[*]}"
+SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+$SUDO apt-get update -q
+DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"
