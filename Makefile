@@ -70,3 +70,7 @@ bench: deps $(BENCHES)
 
 clean:
 	rm -rf $(BUILD)
+
+# Launchers for the Python tools declared in the fragments (PY_TOOLS).
+PY_BINS := $(foreach t,$(PY_TOOLS),$(BUILD)/bin/aidnav-$(t))
+all: $(PY_BINS)
