@@ -1,0 +1,92 @@
+/*
+ * aidnav_store_file.h — storage backend in a file of fixed-size records.
+ *
+ * The one place of the core that does I/O (stdio), in its own translation
+ * unit; it never allocates.  Layout:
+ *
+ *   header (AIDNAV_FILE_HEADER_SIZE = 256 bytes, little-endian integers)
+ *     0   char[8]  magic "AIDNAVST"
+ *     8   u32      format version (AIDNAV_FILE_VERSION)
+ *     12  u32      header size (256)
+ *     16  u32      record size in bytes
+ *     20  u32      state dimension n
+ *     24  u32      user bytes per record
+ *     28  u32      0x01020304 written natively (byte order of the records)
+ *     32  f64      1.0 written natively (double format of the records)
+ *     40  u64      configuration hash (the writer's; checked on open)
+ *     48  u64      number of records (written by aidnav_file_close)
+ *     56  u32      state: 0 open for writing, 1 closed after the forward
+ *                  pass, 2 records smoothed in place
+ *     60  u32      reserved (0)
+ *     64  u8[128]  caller metadata (e.g. aidnav_meta_t), opaque here
+ *     192 u8[64]   reserved (0)
+ *   record k at byte 256 + k * record size.
+ *
+ * Reads and writes go through a block buffer inside aidnav_file_t, so the
+ * backward pass (records read in reverse) costs one read per block, not per
+ * record.  An opened file is rejected with a clear message (aidnav_file_error)
+ * when it is not an aidnav storage file, of another version, record size,
+ * byte order or configuration, or shorter than its header says (truncated).
+ */
+#ifndef AIDNAV_STORE_FILE_H
+#define AIDNAV_STORE_FILE_H
+
+#include <stdint.h>
+#include <stdio.h>
+#include "lkf.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define AIDNAV_FILE_VERSION 1u
+#define AIDNAV_FILE_HEADER_SIZE 256u
+#define AIDNAV_FILE_META_SIZE 128u
+#define AIDNAV_FILE_BLOCK 65536u
+
+typedef struct {
+    uint32_t record_size;
+    uint32_t n;
+    uint32_t user_bytes;
+    uint64_t config_hash;
+    uint64_t count;
+    uint32_t state;
+    uint8_t meta[AIDNAV_FILE_META_SIZE];
+} aidnav_file_header_t;
+
+typedef struct {
+    FILE *f;
+    aidnav_file_header_t hdr;
+    uint64_t count;                /* records in the file (highest k + 1) */
+    /* block buffer: records [blk_first, blk_first + blk_n) */
+    uint8_t blk[AIDNAV_FILE_BLOCK];
+    uint64_t blk_first;
+    uint32_t blk_n;
+    int blk_dirty;
+    char path[512];
+    char err[640];
+} aidnav_file_t;
+
+/* Create (truncate) `path` for writing records described by `hdr`
+ * (record_size, n, user_bytes, config_hash, meta).  0 or -1 (see error). */
+int aidnav_file_create(aidnav_file_t *fs, const char *path,
+                       const aidnav_file_header_t *hdr);
+/* Open an existing file for reading and rewriting.  When `expect` is not
+ * NULL its record_size, n, user_bytes and config_hash must match. 0 or -1. */
+int aidnav_file_open(aidnav_file_t *fs, const char *path,
+                     const aidnav_file_header_t *expect);
+/* Set the header state / metadata (written at close). */
+void aidnav_file_set_state(aidnav_file_t *fs, uint32_t state);
+void aidnav_file_set_meta(aidnav_file_t *fs, const void *meta, size_t size);
+/* Flush the block buffer, write the header with the record count, close.
+ * 0 or -1. */
+int aidnav_file_close(aidnav_file_t *fs);
+/* The lkf_storage_t reading and writing this file. */
+lkf_storage_t aidnav_file_storage(aidnav_file_t *fs);
+/* The last error as one line "path: reason". */
+const char *aidnav_file_error(const aidnav_file_t *fs);
+
+#ifdef __cplusplus
+}
+#endif
+#endif /* AIDNAV_STORE_FILE_H */
