@@ -1,0 +1,551 @@
+/*
+ * lkf.c — generic fixed-size linear Kalman filter and RTS smoother.
+ * Contract in lkf.h.  References: Gelb, Applied Optimal Estimation (1974),
+ * Table 4.2-1 (discrete Kalman filter) and Table 5.2-2 (RTS smoother);
+ * Bierman, Factorization Methods (1977) for the Joseph form of a scalar
+ * update.
+ */
+#include "lkf.h"
+
+#include <math.h>
+#include <string.h>
+
+const char *lkf_status_str(lkf_status_t s)
+{
+    switch (s) {
+    case LKF_OK: return "ok";
+    case LKF_E_ARG: return "bad argument";
+    case LKF_E_NONFINITE: return "non-finite input";
+    case LKF_E_NOT_PD: return "matrix not positive definite";
+    case LKF_E_STORAGE: return "storage failure";
+    case LKF_E_CALLBACK: return "transition callback failure";
+    }
+    return "unknown status";
+}
+
+static int finite(double v) { return v - v == 0.0; }
+
+lkf_status_t lkf_sparse_add(lkf_sparse_t *F, int row, int col, double v)
+{
+    if (!F || row < 0 || col < 0 || row >= LKF_NMAX || col >= LKF_NMAX ||
+        F->nnz >= LKF_NNZ_MAX)
+        return LKF_E_ARG;
+    F->row[F->nnz] = (uint8_t)row;
+    F->col[F->nnz] = (uint8_t)col;
+    F->val[F->nnz] = v;
+    F->nnz++;
+    return LKF_OK;
+}
+
+lkf_status_t lkf_row_add(lkf_row_t *h, int idx, double v)
+{
+    if (!h || idx < 0 || idx >= LKF_NMAX || h->nnz >= LKF_NMAX)
+        return LKF_E_ARG;
+    h->idx[h->nnz] = (uint8_t)idx;
+    h->val[h->nnz] = v;
+    h->nnz++;
+    return LKF_OK;
+}
+
+size_t lkf_record_size(int n, size_t user_bytes)
+{
+    return 8u * (size_t)(n + LKF_NPACK(n)) + user_bytes;
+}
+
+static int sparse_ok(const lkf_sparse_t *F, int n)
+{
+    int e;
+    if (F->nnz < 0 || F->nnz > LKF_NNZ_MAX) return 0;
+    for (e = 0; e < F->nnz; e++)
+        if (F->row[e] >= n || F->col[e] >= n) return 0;
+    return 1;
+}
+
+static int row_ok(const lkf_row_t *h, int n)
+{
+    int e;
+    if (h->nnz < 1 || h->nnz > n) return 0;
+    for (e = 0; e < h->nnz; e++)
+        if (h->idx[e] >= n || !finite(h->val[e])) return 0;
+    return 1;
+}
+
+lkf_status_t lkf_cholesky(double A[LKF_NMAX][LKF_NMAX], int n)
+{
+    int i, j, k;
+    /* A = L L' (Cholesky–Banachiewicz), L in the lower triangle. */
+    for (j = 0; j < n; j++) {
+        double d = A[j][j];
+        for (k = 0; k < j; k++) d -= A[j][k] * A[j][k];
+        if (!(d > 0.0) || !finite(d)) return LKF_E_NOT_PD;
+        d = sqrt(d);
+        A[j][j] = d;
+        for (i = j + 1; i < n; i++) {
+            double s = A[i][j];
+            for (k = 0; k < j; k++) s -= A[i][k] * A[j][k];
+            A[i][j] = s / d;
+        }
+        for (i = 0; i < j; i++) A[i][j] = 0.0;
+    }
+    return LKF_OK;
+}
+
+lkf_status_t lkf_init(lkf_t *kf, int n, const double *x0, const double *P0)
+{
+    double L[LKF_NMAX][LKF_NMAX];
+    int i, j;
+    if (!kf || !x0 || !P0 || n < 1 || n > LKF_NMAX) return LKF_E_ARG;
+    for (i = 0; i < n; i++) {
+        if (!finite(x0[i])) return LKF_E_NONFINITE;
+        for (j = 0; j < n; j++) {
+            if (!finite(P0[i * n + j])) return LKF_E_NONFINITE;
+            if (P0[i * n + j] != P0[j * n + i]) return LKF_E_ARG;
+            L[i][j] = P0[i * n + j];
+        }
+    }
+    if (lkf_cholesky(L, n) != LKF_OK) return LKF_E_NOT_PD;
+    memset(kf, 0, sizeof *kf);
+    kf->n = n;
+    for (i = 0; i < n; i++) {
+        kf->x[i] = x0[i];
+        for (j = 0; j < n; j++) kf->P[i][j] = P0[i * n + j];
+    }
+    return LKF_OK;
+}
+
+/*
+ * x = F x + u,  P = F P F' + Q  (Gelb Table 4.2-1).
+ * With F given by its nnz entries, FP = F P costs nnz*n and (FP) F' for the
+ * upper triangle about nnz*n/2: for the 7-state model (10 non-zeros) about
+ * 100 multiply-adds instead of 2 n^3 = 686 for the dense products.
+ */
+lkf_status_t lkf_predict(lkf_t *kf, const lkf_sparse_t *F, const double *Q,
+                         const double *u)
+{
+    double FP[LKF_NMAX][LKF_NMAX];
+    double xn[LKF_NMAX];
+    int n, i, j, e, q;
+    if (!kf || !F || !Q) return LKF_E_ARG;
+    n = kf->n;
+    if (!sparse_ok(F, n)) return LKF_E_ARG;
+    for (e = 0; e < F->nnz; e++)
+        if (!finite(F->val[e])) return LKF_E_NONFINITE;
+    for (i = 0; i < LKF_NPACK(n); i++)
+        if (!finite(Q[i])) return LKF_E_NONFINITE;
+    if (u)
+        for (i = 0; i < n; i++)
+            if (!finite(u[i])) return LKF_E_NONFINITE;
+
+    /* xn = F x + u */
+    for (i = 0; i < n; i++) xn[i] = u ? u[i] : 0.0;
+    for (e = 0; e < F->nnz; e++) xn[F->row[e]] += F->val[e] * kf->x[F->col[e]];
+
+    /* FP = F P */
+    memset(FP, 0, sizeof FP);
+    for (e = 0; e < F->nnz; e++) {
+        const double v = F->val[e];
+        const double *Pr = kf->P[F->col[e]];
+        double *FPr = FP[F->row[e]];
+        for (j = 0; j < n; j++) FPr[j] += v * Pr[j];
+    }
+    /* P = (FP) F' + Q, upper triangle: P[i][j] = sum_e FP[i][col_e] F_e, row_e = j */
+    for (i = 0; i < n; i++)
+        for (j = i; j < n; j++) kf->P[i][j] = 0.0;
+    for (e = 0; e < F->nnz; e++) {
+        const int r = F->row[e], c = F->col[e];
+        const double v = F->val[e];
+        for (i = 0; i <= r; i++) kf->P[i][r] += FP[i][c] * v;
+    }
+    q = 0;
+    for (i = 0; i < n; i++)
+        for (j = i; j < n; j++) {
+            kf->P[i][j] += Q[q++];
+            kf->P[j][i] = kf->P[i][j];
+        }
+    for (i = 0; i < n; i++) kf->x[i] = xn[i];
+    return LKF_OK;
+}
+
+/*
+ * Scalar update, Joseph form (Bierman 1977, ch. II; Gelb eq. 4.2-19 with
+ * the gain K = P h' / S):
+ *     s  = P h'            S = h s + r            K = s / S
+ *     M  = (I - K h) P  = P - K s'
+ *     P+ = M (I - K h)' + K r K' = M - (M h') K' + r K K'
+ *     x+ = x + K (z - h x - d)
+ * h has few non-zeros, so s and M h' cost O(nnz n); M costs n^2 and the
+ * upper triangle of P+ another 1.5 n^2.  P+ is mirrored: exactly symmetric.
+ */
+static void joseph_scalar(lkf_t *kf, const lkf_row_t *h, double nu, double r,
+                          double S)
+{
+    double s[LKF_NMAX], K[LKF_NMAX], t[LKF_NMAX];
+    double M[LKF_NMAX][LKF_NMAX];
+    const int n = kf->n;
+    int i, j, e;
+    for (i = 0; i < n; i++) {
+        double a = 0.0;
+        for (e = 0; e < h->nnz; e++) a += kf->P[i][h->idx[e]] * h->val[e];
+        s[i] = a;
+        K[i] = a / S;
+    }
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) M[i][j] = kf->P[i][j] - K[i] * s[j];
+    for (i = 0; i < n; i++) {
+        double a = 0.0;
+        for (e = 0; e < h->nnz; e++) a += M[i][h->idx[e]] * h->val[e];
+        t[i] = a;
+    }
+    for (i = 0; i < n; i++) {
+        for (j = i; j < n; j++) {
+            kf->P[i][j] = M[i][j] - t[i] * K[j] + r * K[i] * K[j];
+            kf->P[j][i] = kf->P[i][j];
+        }
+        kf->x[i] += K[i] * nu;
+    }
+}
+
+static double row_dot(const lkf_row_t *h, const double *x)
+{
+    double a = 0.0;
+    int e;
+    for (e = 0; e < h->nnz; e++) a += h->val[e] * x[h->idx[e]];
+    return a;
+}
+
+/* S = h P h' for a sparse row. */
+static double row_quad(const lkf_t *kf, const lkf_row_t *a, const lkf_row_t *b)
+{
+    double s = 0.0;
+    int e, f;
+    for (e = 0; e < a->nnz; e++)
+        for (f = 0; f < b->nnz; f++)
+            s += a->val[e] * kf->P[a->idx[e]][b->idx[f]] * b->val[f];
+    return s;
+}
+
+lkf_status_t lkf_update_scalar(lkf_t *kf, const lkf_row_t *h, double z,
+                               double d, double r, lkf_update_info_t *info)
+{
+    double nu, S;
+    if (!kf || !h) return LKF_E_ARG;
+    if (!row_ok(h, kf->n)) return LKF_E_ARG;
+    if (!finite(z) || !finite(d) || !finite(r)) return LKF_E_NONFINITE;
+    if (!(r > 0.0)) return LKF_E_ARG;
+    nu = z - (row_dot(h, kf->x) + d);
+    S = row_quad(kf, h, h) + r;
+    if (!(S > 0.0) || !finite(S) || !finite(nu)) return LKF_E_NOT_PD;
+    if (info) {
+        info->innovation = nu;
+        info->innovation_var = S;
+        info->test_ratio = nu * nu / S;
+    }
+    joseph_scalar(kf, h, nu, r, S);
+    return LKF_OK;
+}
+
+lkf_status_t lkf_innovation(const lkf_t *kf, int m, const lkf_row_t *H,
+                            const double *z, const double *d, const double *R,
+                            double *nu, double *S, double *nis)
+{
+    double Sm[LKF_NMAX][LKF_NMAX], v[LKF_MMAX], w[LKF_MMAX];
+    int i, j, k;
+    if (!kf || !H || !z || !R || m < 1 || m > LKF_MMAX) return LKF_E_ARG;
+    for (i = 0; i < m; i++) {
+        if (!row_ok(&H[i], kf->n)) return LKF_E_ARG;
+        if (!finite(z[i]) || (d && !finite(d[i]))) return LKF_E_NONFINITE;
+        for (j = 0; j < m; j++)
+            if (!finite(R[i * m + j])) return LKF_E_NONFINITE;
+    }
+    for (i = 0; i < m; i++) {
+        v[i] = z[i] - (row_dot(&H[i], kf->x) + (d ? d[i] : 0.0));
+        for (j = 0; j < m; j++) {
+            Sm[i][j] = row_quad(kf, &H[i], &H[j]) + R[i * m + j];
+            if (S) S[i * m + j] = Sm[i][j];
+        }
+    }
+    if (nu)
+        for (i = 0; i < m; i++) nu[i] = v[i];
+    /* nis = v' S^-1 v = |L^-1 v|^2 with S = L L' */
+    if (lkf_cholesky(Sm, m) != LKF_OK) return LKF_E_NOT_PD;
+    for (i = 0; i < m; i++) {
+        double a = v[i];
+        for (k = 0; k < i; k++) a -= Sm[i][k] * w[k];
+        w[i] = a / Sm[i][i];
+    }
+    if (nis) {
+        double a = 0.0;
+        for (i = 0; i < m; i++) a += w[i] * w[i];
+        *nis = a;
+    }
+    return LKF_OK;
+}
+
+/*
+ * m-row update.  With R = L L' (Cholesky), the whitened measurement
+ * L^-1 z = (L^-1 H) x + L^-1 d + e, e ~ N(0, I), has independent rows, so
+ * sequential scalar updates with r = 1 give exactly the joint update
+ * (Bierman ch. II).  A diagonal R needs no whitening.
+ */
+lkf_status_t lkf_update(lkf_t *kf, int m, const lkf_row_t *H, const double *z,
+                        const double *d, const double *R)
+{
+    double L[LKF_NMAX][LKF_NMAX];
+    double zw[LKF_MMAX], dw[LKF_MMAX], rw[LKF_MMAX];
+    lkf_row_t Hw[LKF_MMAX];
+    lkf_t trial;
+    int i, j, k, diag = 1;
+    if (!kf || !H || !z || !R || m < 1 || m > LKF_MMAX) return LKF_E_ARG;
+    for (i = 0; i < m; i++) {
+        if (!row_ok(&H[i], kf->n)) return LKF_E_ARG;
+        if (!finite(z[i]) || (d && !finite(d[i]))) return LKF_E_NONFINITE;
+        for (j = 0; j < m; j++) {
+            if (!finite(R[i * m + j])) return LKF_E_NONFINITE;
+            if (i != j && R[i * m + j] != 0.0) diag = 0;
+        }
+    }
+    if (diag) {
+        for (i = 0; i < m; i++) {
+            if (!(R[i * m + i] > 0.0)) return LKF_E_NOT_PD;
+            Hw[i] = H[i];
+            zw[i] = z[i];
+            dw[i] = d ? d[i] : 0.0;
+            rw[i] = R[i * m + i];
+        }
+    } else {
+        for (i = 0; i < m; i++)
+            for (j = 0; j < m; j++) L[i][j] = R[i * m + j];
+        if (lkf_cholesky(L, m) != LKF_OK) return LKF_E_NOT_PD;
+        /* Rows of L^-1 H as combinations of the rows of H: forward
+         * substitution on dense rows, then back to sparse form. */
+        for (i = 0; i < m; i++) {
+            double dense[LKF_NMAX] = {0};
+            double zi = z[i], di = d ? d[i] : 0.0;
+            for (k = 0; k < H[i].nnz; k++) dense[H[i].idx[k]] += H[i].val[k];
+            for (k = 0; k < i; k++) {
+                int e;
+                zi -= L[i][k] * zw[k];
+                di -= L[i][k] * dw[k];
+                for (e = 0; e < Hw[k].nnz; e++)
+                    dense[Hw[k].idx[e]] -= L[i][k] * Hw[k].val[e];
+            }
+            Hw[i].nnz = 0;
+            for (j = 0; j < kf->n; j++)
+                if (dense[j] != 0.0) {
+                    Hw[i].idx[Hw[i].nnz] = (uint8_t)j;
+                    Hw[i].val[Hw[i].nnz] = dense[j] / L[i][i];
+                    Hw[i].nnz++;
+                }
+            zw[i] = zi / L[i][i];
+            dw[i] = di / L[i][i];
+            rw[i] = 1.0;
+            if (Hw[i].nnz == 0) return LKF_E_ARG;
+        }
+    }
+    /* All-or-nothing: run the sequence on a copy, commit on success. */
+    trial = *kf;
+    for (i = 0; i < m; i++) {
+        lkf_status_t st = lkf_update_scalar(&trial, &Hw[i], zw[i], dw[i], rw[i], NULL);
+        if (st != LKF_OK) return st;
+    }
+    *kf = trial;
+    return LKF_OK;
+}
+
+lkf_status_t lkf_add_cov(lkf_t *kf, const double *Qp)
+{
+    int i, j, q = 0;
+    if (!kf || !Qp) return LKF_E_ARG;
+    for (i = 0; i < LKF_NPACK(kf->n); i++)
+        if (!finite(Qp[i])) return LKF_E_NONFINITE;
+    for (i = 0; i < kf->n; i++)
+        for (j = i; j < kf->n; j++) {
+            kf->P[i][j] += Qp[q++];
+            kf->P[j][i] = kf->P[i][j];
+        }
+    return LKF_OK;
+}
+
+/* Record packing: x, packed upper P, user bytes (lkf.h). */
+static void pack(uint8_t *rec, int n, const double *x,
+                 const double P[LKF_NMAX][LKF_NMAX], const void *user, size_t ub)
+{
+    uint8_t *p = rec;
+    int i, j;
+    memcpy(p, x, 8u * (size_t)n);
+    p += 8u * (size_t)n;
+    for (i = 0; i < n; i++) {
+        memcpy(p, &P[i][i], 8u * (size_t)(n - i));
+        p += 8u * (size_t)(n - i);
+    }
+    if (ub) {
+        if (user) memcpy(p, user, ub);
+        else memset(p, 0, ub);
+    }
+}
+
+static void unpack(const uint8_t *rec, int n, double *x,
+                   double P[LKF_NMAX][LKF_NMAX])
+{
+    const uint8_t *p = rec;
+    int i, j;
+    memcpy(x, p, 8u * (size_t)n);
+    p += 8u * (size_t)n;
+    for (i = 0; i < n; i++) {
+        memcpy(&P[i][i], p, 8u * (size_t)(n - i));
+        p += 8u * (size_t)(n - i);
+        for (j = i + 1; j < n; j++) P[j][i] = P[i][j];
+    }
+}
+
+lkf_status_t lkf_store(const lkf_t *kf, const lkf_storage_t *st, uint64_t k,
+                       const void *user, size_t user_bytes)
+{
+    uint8_t rec[LKF_RECORD_MAX];
+    size_t size;
+    if (!kf || !st || !st->write || user_bytes > LKF_USER_MAX) return LKF_E_ARG;
+    size = lkf_record_size(kf->n, user_bytes);
+    pack(rec, kf->n, kf->x, kf->P, user, user_bytes);
+    if (st->write(st->ctx, k, rec, size) != 0) return LKF_E_STORAGE;
+    return LKF_OK;
+}
+
+lkf_status_t lkf_load(const lkf_storage_t *st, int n, size_t user_bytes,
+                      uint64_t k, double *x, double *P, void *user)
+{
+    uint8_t rec[LKF_RECORD_MAX];
+    double Pm[LKF_NMAX][LKF_NMAX];
+    double xm[LKF_NMAX];
+    size_t size;
+    int i, j;
+    if (!st || !st->read || n < 1 || n > LKF_NMAX || user_bytes > LKF_USER_MAX)
+        return LKF_E_ARG;
+    size = lkf_record_size(n, user_bytes);
+    if (st->read(st->ctx, k, rec, size) != 0) return LKF_E_STORAGE;
+    unpack(rec, n, xm, Pm);
+    if (x)
+        for (i = 0; i < n; i++) x[i] = xm[i];
+    if (P)
+        for (i = 0; i < n; i++)
+            for (j = 0; j < n; j++) P[i * n + j] = Pm[i][j];
+    if (user && user_bytes) memcpy(user, rec + size - user_bytes, user_bytes);
+    return LKF_OK;
+}
+
+/*
+ * One backward step (Gelb Table 5.2-2), everything for step k:
+ *     x_p = F x_f + u                P_p = F P_f F' + Q       (F, Q, u: into k+1)
+ *     C'  = P_p^-1 (F P_f)           (Cholesky solve; C = P_f F' P_p^-1)
+ *     x_s = x_f + C (x_s1 - x_p)
+ *     P_s = P_f + C (P_s1 - P_p) C'
+ * The sparse F makes F P_f cheap; the solve and the two products with C are
+ * dense (about 4 n^3 / 3 multiply-adds, the bulk of the pass).
+ */
+lkf_status_t lkf_smooth(lkf_rts_t *ws, const lkf_storage_t *st, int n,
+                        size_t user_bytes, uint64_t nrec,
+                        lkf_transition_fn transition, void *ctx)
+{
+    lkf_sparse_t F;
+    double Q[LKF_NPACK(LKF_NMAX)], u[LKF_NMAX];
+    double xf[LKF_NMAX], Pf[LKF_NMAX][LKF_NMAX], xp[LKF_NMAX], dx[LKF_NMAX];
+    size_t size;
+    uint64_t k;
+    int i, j, e, q;
+    if (!ws || !st || !st->read || !st->write || !transition || n < 1 ||
+        n > LKF_NMAX || user_bytes > LKF_USER_MAX)
+        return LKF_E_ARG;
+    if (nrec == 0) return LKF_OK;
+    size = lkf_record_size(n, user_bytes);
+
+    if (st->read(st->ctx, nrec - 1, ws->rec, size) != 0) return LKF_E_STORAGE;
+    unpack(ws->rec, n, ws->xs, ws->Ps);
+    memcpy(ws->user_next, ws->rec + size - user_bytes, user_bytes);
+
+    for (k = nrec - 1; k-- > 0;) {
+        if (st->read(st->ctx, k, ws->rec, size) != 0) return LKF_E_STORAGE;
+        unpack(ws->rec, n, xf, Pf);
+
+        memset(&F, 0, sizeof F);
+        memset(Q, 0, sizeof Q);
+        memset(u, 0, sizeof u);
+        if (transition(ctx, ws->user_next, &F, Q, u) != 0) return LKF_E_CALLBACK;
+        if (!sparse_ok(&F, n)) return LKF_E_CALLBACK;
+        for (e = 0; e < F.nnz; e++)
+            if (!finite(F.val[e])) return LKF_E_CALLBACK;
+
+        /* x_p = F x_f + u;  FP = F P_f */
+        for (i = 0; i < n; i++) xp[i] = u[i];
+        memset(ws->FP, 0, sizeof ws->FP);
+        for (e = 0; e < F.nnz; e++) {
+            const int r = F.row[e], c = F.col[e];
+            const double v = F.val[e];
+            xp[r] += v * xf[c];
+            for (j = 0; j < n; j++) ws->FP[r][j] += v * Pf[c][j];
+        }
+        /* P_p = FP F' + Q (upper, mirrored); D = P_s1 - P_p */
+        for (i = 0; i < n; i++)
+            for (j = i; j < n; j++) ws->Pp[i][j] = 0.0;
+        for (e = 0; e < F.nnz; e++) {
+            const int r = F.row[e], c = F.col[e];
+            const double v = F.val[e];
+            for (i = 0; i <= r; i++) ws->Pp[i][r] += ws->FP[i][c] * v;
+        }
+        q = 0;
+        for (i = 0; i < n; i++)
+            for (j = i; j < n; j++) {
+                ws->Pp[i][j] += Q[q++];
+                ws->Pp[j][i] = ws->Pp[i][j];
+                ws->D[i][j] = ws->Ps[i][j] - ws->Pp[i][j];
+                ws->D[j][i] = ws->D[i][j];
+            }
+        /* C' = P_p^-1 FP: Cholesky P_p = L L', solve L Y = FP, L' C' = Y */
+        if (lkf_cholesky(ws->Pp, n) != LKF_OK) return LKF_E_NOT_PD;
+        for (j = 0; j < n; j++) {
+            for (i = 0; i < n; i++) {
+                double a = ws->FP[i][j];
+                int m;
+                for (m = 0; m < i; m++) a -= ws->Pp[i][m] * ws->FP[m][j];
+                ws->FP[i][j] = a / ws->Pp[i][i];
+            }
+            for (i = n; i-- > 0;) {
+                double a = ws->FP[i][j];
+                int m;
+                for (m = i + 1; m < n; m++) a -= ws->Pp[m][i] * ws->FP[m][j];
+                ws->FP[i][j] = a / ws->Pp[i][i];
+            }
+        }
+        /* FP now holds C' (FP[m][i] = C[i][m]).
+         * x_s = x_f + C (x_s1 - x_p) */
+        for (i = 0; i < n; i++) dx[i] = ws->xs[i] - xp[i];
+        for (i = 0; i < n; i++) {
+            double a = xf[i];
+            int m;
+            for (m = 0; m < n; m++) a += ws->FP[m][i] * dx[m];
+            ws->xs[i] = a;
+        }
+        /* E = D C' (n x n, E[i][j] = sum_m D[i][m] C'[m][j]); P_s = P_f + C E */
+        {
+            double E[LKF_NMAX][LKF_NMAX];
+            for (i = 0; i < n; i++)
+                for (j = 0; j < n; j++) {
+                    double a = 0.0;
+                    int m;
+                    for (m = 0; m < n; m++) a += ws->D[i][m] * ws->FP[m][j];
+                    E[i][j] = a;
+                }
+            for (i = 0; i < n; i++)
+                for (j = i; j < n; j++) {
+                    double a = Pf[i][j];
+                    int m;
+                    for (m = 0; m < n; m++) a += ws->FP[m][i] * E[m][j];
+                    ws->Ps[i][j] = a;
+                    ws->Ps[j][i] = a;
+                }
+        }
+        /* Rewrite record k with the smoothed estimate, keeping its user bytes. */
+        memcpy(ws->user_next, ws->rec + size - user_bytes, user_bytes);
+        pack(ws->rec, n, ws->xs, ws->Ps, ws->user_next, user_bytes);
+        if (st->write(st->ctx, k, ws->rec, size) != 0) return LKF_E_STORAGE;
+    }
+    return LKF_OK;
+}

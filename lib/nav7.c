@@ -1,0 +1,193 @@
+/*
+ * nav7.c — the 7-state error model: exact discrete transition, process
+ * noise, measurement rows, initial covariance.  Contract in nav7.h, the
+ * equations in docs/MODEL.md §4–6 (numbers below refer to it).
+ */
+#include "nav7.h"
+
+#include <math.h>
+#include <string.h>
+
+#define DEG (3.14159265358979323846 / 180.0)
+
+void nav7_params_default(nav7_params_t *p)
+{
+    /* DESIGN.md's default error model (the paper's Tables 1-2), §9. */
+    p->fix_colored_sigma = 1.5;
+    p->fix_colored_tau = 600.0;
+    p->compass_white_sigma = 1.0 * DEG;
+    p->compass_interval = 0.1;
+    p->compass_colored_sigma = 2.0 * DEG;
+    p->compass_colored_tau = 1200.0;
+    p->rp_white_sigma = 0.07 * DEG;
+    p->mru_interval = 0.02;
+    p->gyro_colored_sigma = 10.0 * DEG / 3600.0;
+    p->gyro_colored_tau = 3600.0;
+    p->gyro_arw = 0.05 * DEG / 60.0;          /* 0.05 deg/sqrt(h) */
+    p->dvl_white_sigma = 0.015;
+    p->dvl_interval = 0.2;
+    p->nolock_q = 0.25;
+}
+
+static int pos(double v) { return v - v == 0.0 && v > 0.0; }
+static int nonneg(double v) { return v - v == 0.0 && v >= 0.0; }
+
+int nav7_params_check(const nav7_params_t *p)
+{
+    if (!p) return -1;
+    if (!pos(p->fix_colored_sigma) || !pos(p->fix_colored_tau) ||
+        !pos(p->compass_white_sigma) || !pos(p->compass_interval) ||
+        !pos(p->compass_colored_sigma) || !pos(p->compass_colored_tau) ||
+        !nonneg(p->rp_white_sigma) || !pos(p->mru_interval) ||
+        !pos(p->gyro_colored_sigma) || !pos(p->gyro_colored_tau) ||
+        !nonneg(p->gyro_arw) || !nonneg(p->dvl_white_sigma) ||
+        !pos(p->dvl_interval) || !nonneg(p->nolock_q))
+        return -1;
+    return 0;
+}
+
+void nav7_const_init(nav7_const_t *c, const nav7_params_t *p)
+{
+    memset(c, 0, sizeof *c);
+    c->p = *p;
+    /* A white error of std s on a sensor sampled every tau enters the
+     * integrated quantity as a random walk of density s^2 tau (§5). */
+    c->q_dp_white = p->dvl_white_sigma * p->dvl_white_sigma * p->dvl_interval;
+    c->q_dp_angle = p->rp_white_sigma * p->rp_white_sigma * p->mru_interval;
+    c->q_dp_compass = p->compass_white_sigma * p->compass_white_sigma *
+                      p->compass_interval;
+    c->q_psi = p->gyro_arw * p->gyro_arw;
+}
+
+double nav7_g(double x)
+{
+    /* g(x) = x - 3/2 + 2 e^-x - e^-2x / 2 = sum_{n>=3} (-1)^n (2 - 2^(n-1)) x^n / n!
+     * (§5).  The closed form cancels catastrophically for small x (g ~ x^3/3),
+     * so below 0.1 the series is summed; its terms fall by a factor of about
+     * 2x/n, 20 terms reach double precision. */
+    if (x < 0.1) {
+        double term = x * x * x / 6.0;     /* x^n / n! at n = 3 */
+        double p2 = 4.0;                   /* 2^(n-1) */
+        double sum = 0.0;
+        int n;
+        for (n = 3; n < 24; n++) {
+            double c = (n & 1) ? -(2.0 - p2) : (2.0 - p2);
+            sum += c * term;
+            term *= x / (double)(n + 1);
+            p2 *= 2.0;
+        }
+        return sum;
+    }
+    return x - 1.5 + 2.0 * exp(-x) - 0.5 * exp(-2.0 * x);
+}
+
+/* Index of (i, j), i <= j, in a packed upper triangle of size n. */
+#define PK(i, j) ((i) * NAV7_N - (i) * ((i) - 1) / 2 + ((j) - (i)))
+
+void nav7_transition(const nav7_const_t *c, double dt, const double du[3],
+                     double t_nolock, lkf_sparse_t *F, double Q[LKF_NPACK(NAV7_N)],
+                     double u[NAV7_N])
+{
+    const nav7_params_t *p = &c->p;
+    /* e = 1 - exp(-dt/T), a = 1 - e (expm1: exact for small dt/T) */
+    const double eg = -expm1(-dt / p->gyro_colored_tau);
+    const double ec = -expm1(-dt / p->compass_colored_tau);
+    const double ef = -expm1(-dt / p->fix_colored_tau);
+    const double Tg = p->gyro_colored_tau, Tc = p->compass_colored_tau;
+    const double sg2 = p->gyro_colored_sigma * p->gyro_colored_sigma;
+    const double sc2 = p->compass_colored_sigma * p->compass_colored_sigma;
+    const double sf2 = p->fix_colored_sigma * p->fix_colored_sigma;
+    double vn = 0.0, ve = 0.0, k[2], qiso, qkk;
+    int i;
+
+    if (dt > 0.0) {
+        vn = du[0] / dt;
+        ve = du[1] / dt;
+    }
+    /* dp' = k c_psi: a heading error c rotates v by c, k = (-v_E, v_N). */
+    k[0] = -ve;
+    k[1] = vn;
+
+    /* F_y = J F_x J: the off-diagonals linking p, psi to their drivers flip
+     * sign (nav7.h). 10 non-zeros. */
+    memset(F, 0, sizeof *F);
+    lkf_sparse_add(F, NAV7_PN, NAV7_PN, 1.0);
+    lkf_sparse_add(F, NAV7_PE, NAV7_PE, 1.0);
+    lkf_sparse_add(F, NAV7_PSI, NAV7_PSI, 1.0);
+    lkf_sparse_add(F, NAV7_BG, NAV7_BG, 1.0 - eg);
+    lkf_sparse_add(F, NAV7_CPSI, NAV7_CPSI, 1.0 - ec);
+    lkf_sparse_add(F, NAV7_CN, NAV7_CN, 1.0 - ef);
+    lkf_sparse_add(F, NAV7_CE, NAV7_CE, 1.0 - ef);
+    lkf_sparse_add(F, NAV7_PSI, NAV7_BG, -Tg * eg);
+    lkf_sparse_add(F, NAV7_PN, NAV7_CPSI, -k[0] * Tc * ec);
+    lkf_sparse_add(F, NAV7_PE, NAV7_CPSI, -k[1] * Tc * ec);
+
+    /* Q_y = J Q_x J, exact integrals of §5. */
+    for (i = 0; i < LKF_NPACK(NAV7_N); i++) Q[i] = 0.0;
+    qiso = (c->q_dp_white + c->q_dp_angle * (vn * vn + ve * ve)) * dt +
+           p->nolock_q * t_nolock;
+    qkk = 2.0 * sc2 * Tc * Tc * nav7_g(dt / Tc) + c->q_dp_compass * dt;
+    Q[PK(NAV7_PN, NAV7_PN)] = qkk * k[0] * k[0] + qiso;
+    Q[PK(NAV7_PN, NAV7_PE)] = qkk * k[0] * k[1];
+    Q[PK(NAV7_PE, NAV7_PE)] = qkk * k[1] * k[1] + qiso;
+    Q[PK(NAV7_PN, NAV7_CPSI)] = -k[0] * sc2 * Tc * ec * ec;
+    Q[PK(NAV7_PE, NAV7_CPSI)] = -k[1] * sc2 * Tc * ec * ec;
+    Q[PK(NAV7_PSI, NAV7_PSI)] = c->q_psi * dt + 2.0 * sg2 * Tg * Tg * nav7_g(dt / Tg);
+    Q[PK(NAV7_PSI, NAV7_BG)] = -sg2 * Tg * eg * eg;
+    Q[PK(NAV7_BG, NAV7_BG)] = sg2 * eg * (2.0 - eg);
+    Q[PK(NAV7_CPSI, NAV7_CPSI)] = sc2 * ec * (2.0 - ec);
+    Q[PK(NAV7_CN, NAV7_CN)] = sf2 * ef * (2.0 - ef);
+    Q[PK(NAV7_CE, NAV7_CE)] = sf2 * ef * (2.0 - ef);
+
+    for (i = 0; i < NAV7_N; i++) u[i] = 0.0;
+    u[NAV7_PN] = du[0];
+    u[NAV7_PE] = du[1];
+    u[NAV7_PSI] = du[2];
+}
+
+void nav7_rows_fix(lkf_row_t H[2])
+{
+    /* z = p_fix = p + c + w  (error form: p_fix - p_DR = c - dp + w) */
+    memset(H, 0, 2 * sizeof *H);
+    lkf_row_add(&H[0], NAV7_PN, 1.0);
+    lkf_row_add(&H[0], NAV7_CN, 1.0);
+    lkf_row_add(&H[1], NAV7_PE, 1.0);
+    lkf_row_add(&H[1], NAV7_CE, 1.0);
+}
+
+void nav7_row_heading(lkf_row_t *h)
+{
+    /* z = psi_c = psi + c_psi + w  (error form: psi_c - psi_g = c_psi - dpsi + w) */
+    memset(h, 0, sizeof *h);
+    lkf_row_add(h, NAV7_PSI, 1.0);
+    lkf_row_add(h, NAV7_CPSI, 1.0);
+}
+
+void nav7_initial(const nav7_const_t *c, const double p0[2], const double sw[2],
+                  double psi0, double x0[NAV7_N], double P0[NAV7_N * NAV7_N])
+{
+    const nav7_params_t *p = &c->p;
+    const double sf2 = p->fix_colored_sigma * p->fix_colored_sigma;
+    const double sc2 = p->compass_colored_sigma * p->compass_colored_sigma;
+    const double sw2 = p->compass_white_sigma * p->compass_white_sigma;
+    int i;
+    for (i = 0; i < NAV7_N; i++) x0[i] = 0.0;
+    for (i = 0; i < NAV7_N * NAV7_N; i++) P0[i] = 0.0;
+    x0[NAV7_PN] = p0[0];
+    x0[NAV7_PE] = p0[1];
+    x0[NAV7_PSI] = psi0;
+#define P_(i, j) P0[(i) * NAV7_N + (j)]
+    /* dp = c + w at the first fix, dpsi = c_psi + w at the first compass
+     * sample (§4); in estimate form the cross terms change sign. */
+    P_(NAV7_PN, NAV7_PN) = sf2 + sw[0] * sw[0];
+    P_(NAV7_PE, NAV7_PE) = sf2 + sw[1] * sw[1];
+    P_(NAV7_PN, NAV7_CN) = P_(NAV7_CN, NAV7_PN) = -sf2;
+    P_(NAV7_PE, NAV7_CE) = P_(NAV7_CE, NAV7_PE) = -sf2;
+    P_(NAV7_CN, NAV7_CN) = sf2;
+    P_(NAV7_CE, NAV7_CE) = sf2;
+    P_(NAV7_PSI, NAV7_PSI) = sc2 + sw2;
+    P_(NAV7_PSI, NAV7_CPSI) = P_(NAV7_CPSI, NAV7_PSI) = -sc2;
+    P_(NAV7_CPSI, NAV7_CPSI) = sc2;
+    P_(NAV7_BG, NAV7_BG) = p->gyro_colored_sigma * p->gyro_colored_sigma;
+#undef P_
+}
