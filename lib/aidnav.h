@@ -183,7 +183,6 @@ typedef struct {
 
 typedef struct {
     uint64_t attitude, heading, dvl, depth, fix;   /* samples accepted */
-    uint64_t rejected_samples;     /* samples refused with an error status */
     uint64_t fixes_used, fixes_rejected, gate_recoveries;
     uint64_t headings_used;
     uint64_t steps;                /* records written so far (incl. pending) */
@@ -200,7 +199,7 @@ typedef struct {
     double gate_threshold;
     nav7_const_t mc;               /* step-independent model constants */
     lkf_storage_t store;
-    int initialised;
+    int initialised, finished, smoothed;
     int have_attitude, have_heading, have_dvl, have_depth;
     int dvl_lock;                  /* latest DVL sample had bottom lock */
     int64_t t_prev;                /* time of the latest sample */
@@ -215,7 +214,7 @@ typedef struct {
     /* computed quantities */
     double p_dr[2], psi_g;
     double p_model[2], psi_model;  /* sums of the float-rounded increments */
-    double p_step[2], psi_step;    /* p_model, psi_model at the last step */
+    double p_dr_step[2], psi_g_step; /* p_DR, psi_g at the pending step */
     double nolock_step;            /* s without bottom lock in this step */
     uint32_t step_flags;           /* flags of the pending step */
     uint8_t step_user[AIDNAV_USER_BYTES]; /* user bytes of the pending step */
@@ -260,6 +259,10 @@ aidnav_status_t aidnav_finish(aidnav_t *nav);
  * smoothed estimates; calling it twice is AIDNAV_E_ARG.
  */
 aidnav_status_t aidnav_smooth(aidnav_t *nav, aidnav_solution_fn cb, void *ctx);
+
+/* Hash of every configuration field (and the record version): storage
+ * files record it, so records are never smoothed with another model. */
+uint64_t aidnav_config_hash(const aidnav_config_t *cfg);
 
 /* Local metres <-> latitude/longitude about the navigator's origin. */
 void aidnav_to_latlon(const aidnav_t *nav, double north, double east,

@@ -368,14 +368,14 @@ lkf_status_t lkf_add_cov(lkf_t *kf, const double *Qp)
 
 /* Record packing: x, packed upper P, user bytes (lkf.h). */
 static void pack(uint8_t *rec, int n, const double *x,
-                 const double P[LKF_NMAX][LKF_NMAX], const void *user, size_t ub)
+                 const double *P /* LKF_NMAX x LKF_NMAX */, const void *user, size_t ub)
 {
     uint8_t *p = rec;
-    int i, j;
+    int i;
     memcpy(p, x, 8u * (size_t)n);
     p += 8u * (size_t)n;
     for (i = 0; i < n; i++) {
-        memcpy(p, &P[i][i], 8u * (size_t)(n - i));
+        memcpy(p, P + i * LKF_NMAX + i, 8u * (size_t)(n - i));
         p += 8u * (size_t)(n - i);
     }
     if (ub) {
@@ -405,7 +405,7 @@ lkf_status_t lkf_store(const lkf_t *kf, const lkf_storage_t *st, uint64_t k,
     size_t size;
     if (!kf || !st || !st->write || user_bytes > LKF_USER_MAX) return LKF_E_ARG;
     size = lkf_record_size(kf->n, user_bytes);
-    pack(rec, kf->n, kf->x, kf->P, user, user_bytes);
+    pack(rec, kf->n, kf->x, &kf->P[0][0], user, user_bytes);
     if (st->write(st->ctx, k, rec, size) != 0) return LKF_E_STORAGE;
     return LKF_OK;
 }
@@ -544,7 +544,7 @@ lkf_status_t lkf_smooth(lkf_rts_t *ws, const lkf_storage_t *st, int n,
         }
         /* Rewrite record k with the smoothed estimate, keeping its user bytes. */
         memcpy(ws->user_next, ws->rec + size - user_bytes, user_bytes);
-        pack(ws->rec, n, ws->xs, ws->Ps, ws->user_next, user_bytes);
+        pack(ws->rec, n, ws->xs, &ws->Ps[0][0], ws->user_next, user_bytes);
         if (st->write(st->ctx, k, ws->rec, size) != 0) return LKF_E_STORAGE;
     }
     return LKF_OK;

@@ -1,0 +1,769 @@
+/*
+ * aidnav.c — the navigator: held sensor values, the computed quantities
+ * (dead reckoning, gyro heading), filter steps, the fix gate, records and
+ * the RTS delivery.  Contract in aidnav.h; the algorithm, section by
+ * section, in docs/MODEL.md (§ numbers below).
+ *
+ * Every entry point first validates its input and does the only operation
+ * that can fail on a valid input (writing the pending record to storage);
+ * only then does it change the state.  That is what makes a failed call
+ * leave the navigator byte-identical.
+ */
+#include "aidnav.h"
+
+#include <math.h>
+#include <string.h>
+
+#define PI 3.14159265358979323846
+#define TWO_PI (2.0 * PI)
+#define WGS84_A 6378137.0
+#define WGS84_F (1.0 / 298.257223563)
+#define WGS84_E2 (WGS84_F * (2.0 - WGS84_F))
+#define OMEGA_E 7.292115e-5            /* rad/s, WGS-84 earth rate */
+#define DT_US_MAX ((int64_t)1 << 40)   /* step length field of a record */
+
+const char *aidnav_status_str(aidnav_status_t s)
+{
+    switch (s) {
+    case AIDNAV_OK: return "ok";
+    case AIDNAV_E_ARG: return "bad argument or configuration";
+    case AIDNAV_E_NONFINITE: return "sample field is NaN or infinite";
+    case AIDNAV_E_RANGE: return "sample field out of range";
+    case AIDNAV_E_TIME: return "time went backwards";
+    case AIDNAV_E_GAP: return "time gap longer than a record can hold (2^40 us)";
+    case AIDNAV_E_STORAGE: return "storage failure";
+    case AIDNAV_E_NOT_INIT: return "navigator not initialised (no fix with heading yet)";
+    case AIDNAV_E_NUMERIC: return "covariance lost positive definiteness";
+    case AIDNAV_E_CALLBACK: return "callback asked to stop";
+    }
+    return "unknown status";
+}
+
+static int fin(double v) { return v - v == 0.0; }
+
+static double wrap_pi(double a)
+{
+    /* (-pi, pi] */
+    a = fmod(a, TWO_PI);
+    if (a > PI) a -= TWO_PI;
+    else if (a <= -PI) a += TWO_PI;
+    return a;
+}
+
+static double wrap_2pi(double a)
+{
+    a = fmod(a, TWO_PI);
+    if (a < 0.0) a += TWO_PI;
+    if (a >= TWO_PI) a -= TWO_PI;
+    return a;
+}
+
+/* WGS-84 meridian (M) and prime-vertical (N) radii of curvature. */
+static void radii(double lat, double *RM, double *RN)
+{
+    const double s = sin(lat);
+    const double w = 1.0 - WGS84_E2 * s * s;
+    const double sw = sqrt(w);
+    *RN = WGS84_A / sw;
+    *RM = WGS84_A * (1.0 - WGS84_E2) / (w * sw);
+}
+
+/* R_nb = Rz(psi) Ry(theta) Rx(phi) (ZYX Euler, §2). */
+static void rot_nb(double phi, double theta, double psi, double R[3][3])
+{
+    const double cf = cos(phi), sf = sin(phi), ct = cos(theta), st = sin(theta);
+    const double cp = cos(psi), sp = sin(psi);
+    R[0][0] = cp * ct;
+    R[0][1] = cp * st * sf - sp * cf;
+    R[0][2] = cp * st * cf + sp * sf;
+    R[1][0] = sp * ct;
+    R[1][1] = sp * st * sf + cp * cf;
+    R[1][2] = sp * st * cf - cp * sf;
+    R[2][0] = -st;
+    R[2][1] = ct * sf;
+    R[2][2] = ct * cf;
+}
+
+void aidnav_config_default(aidnav_config_t *cfg)
+{
+    memset(cfg, 0, sizeof *cfg);
+    nav7_params_default(&cfg->model);
+    cfg->fix_white_a = 1.0;
+    cfg->fix_white_k = 0.006;
+    cfg->gate_probability = 0.999;
+    cfg->gate_reset = 5;
+    cfg->max_step = 1.0;
+    cfg->dvl_timeout = 2.0;
+    cfg->fix_timeout = 10.0;
+    cfg->attitude_timeout = 1.0;
+}
+
+aidnav_status_t aidnav_config_check(const aidnav_config_t *c)
+{
+    int i;
+    if (!c || nav7_params_check(&c->model) != 0) return AIDNAV_E_ARG;
+    if (!fin(c->declination) || fabs(c->declination) > PI) return AIDNAV_E_ARG;
+    for (i = 0; i < 3; i++)
+        if (!fin(c->lever_dvl[i]) || !fin(c->lever_transponder[i]) ||
+            fabs(c->lever_dvl[i]) > 100.0 || fabs(c->lever_transponder[i]) > 100.0)
+            return AIDNAV_E_ARG;
+    if (!fin(c->fix_white_a) || !(c->fix_white_a > 0.0) || !fin(c->fix_white_k) ||
+        c->fix_white_k < 0.0)
+        return AIDNAV_E_ARG;
+    if (!(c->gate_probability > 0.0 && c->gate_probability < 1.0) || c->gate_reset < 1)
+        return AIDNAV_E_ARG;
+    if (!fin(c->max_step) || !(c->max_step > 0.0) || c->max_step > 3600.0 ||
+        !fin(c->dvl_timeout) || !(c->dvl_timeout > 0.0) || !fin(c->fix_timeout) ||
+        !(c->fix_timeout > 0.0) || !fin(c->attitude_timeout) ||
+        !(c->attitude_timeout > 0.0))
+        return AIDNAV_E_ARG;
+    if (c->use_origin &&
+        (!fin(c->origin_latitude) || fabs(c->origin_latitude) > 0.5 * PI - 1e-6 ||
+         !fin(c->origin_longitude) || fabs(c->origin_longitude) > TWO_PI))
+        return AIDNAV_E_ARG;
+    return AIDNAV_OK;
+}
+
+static uint64_t fnv_bytes(uint64_t h, const void *p, size_t n)
+{
+    const uint8_t *b = (const uint8_t *)p;
+    size_t i;
+    for (i = 0; i < n; i++) {
+        h ^= b[i];
+        h *= 1099511628211ull;
+    }
+    return h;
+}
+
+static uint64_t fnv_double(uint64_t h, double v) { return fnv_bytes(h, &v, sizeof v); }
+
+uint64_t aidnav_config_hash(const aidnav_config_t *c)
+{
+    /* Field by field (never the struct's padding), with the record version. */
+    const nav7_params_t *m = &c->model;
+    uint64_t h = 14695981039346656037ull;
+    const double d[] = {
+        m->fix_colored_sigma, m->fix_colored_tau, m->compass_white_sigma,
+        m->compass_interval, m->compass_colored_sigma, m->compass_colored_tau,
+        m->rp_white_sigma, m->mru_interval, m->gyro_colored_sigma,
+        m->gyro_colored_tau, m->gyro_arw, m->dvl_white_sigma, m->dvl_interval,
+        m->nolock_q, c->declination, c->lever_dvl[0], c->lever_dvl[1],
+        c->lever_dvl[2], c->lever_transponder[0], c->lever_transponder[1],
+        c->lever_transponder[2], c->fix_white_a, c->fix_white_k,
+        c->gate_probability, c->max_step, c->dvl_timeout, c->fix_timeout,
+        c->attitude_timeout, c->origin_latitude, c->origin_longitude};
+    const uint32_t v = AIDNAV_RECORD_VERSION;
+    const int32_t i[] = {c->gate_reset, c->use_origin};
+    size_t k;
+    h = fnv_bytes(h, &v, sizeof v);
+    for (k = 0; k < sizeof d / sizeof d[0]; k++) h = fnv_double(h, d[k]);
+    h = fnv_bytes(h, i, sizeof i);
+    return h;
+}
+
+aidnav_status_t aidnav_init(aidnav_t *nav, const aidnav_config_t *cfg,
+                            const lkf_storage_t *store)
+{
+    if (!nav || !cfg || !store || !store->read || !store->write) return AIDNAV_E_ARG;
+    if (aidnav_config_check(cfg) != AIDNAV_OK) return AIDNAV_E_ARG;
+    memset(nav, 0, sizeof *nav);
+    nav->cfg = *cfg;
+    nav->store = *store;
+    nav7_const_init(&nav->mc, &cfg->model);
+    /* chi-square quantile for 2 degrees of freedom: -2 ln(1 - p) */
+    nav->gate_threshold = -2.0 * log1p(-cfg->gate_probability);
+    nav->t_prev = INT64_MIN;
+    return AIDNAV_OK;
+}
+
+/* ---- records ------------------------------------------------------------ */
+
+/* User bytes (aidnav.h): float du[3] | u64 dt_us:40, nolock:16, flags:8. */
+static void user_encode(uint8_t *ub, const float du[3], int64_t dt_us,
+                        uint32_t nolock16, uint32_t flags)
+{
+    const uint64_t w = ((uint64_t)dt_us & (DT_US_MAX - 1)) |
+                       ((uint64_t)(nolock16 & 0xffffu) << 40) |
+                       ((uint64_t)(flags & 0xffu) << 56);
+    memcpy(ub, du, 3 * sizeof(float));
+    memcpy(ub + 12, &w, 8);
+}
+
+static void user_decode(const uint8_t *ub, double du[3], int64_t *dt_us,
+                        uint32_t *nolock16, uint32_t *flags)
+{
+    float f[3];
+    uint64_t w;
+    memcpy(f, ub, sizeof f);
+    memcpy(&w, ub + 12, 8);
+    du[0] = (double)f[0];
+    du[1] = (double)f[1];
+    du[2] = (double)f[2];
+    *dt_us = (int64_t)(w & (DT_US_MAX - 1));
+    *nolock16 = (uint32_t)((w >> 40) & 0xffffu);
+    *flags = (uint32_t)(w >> 56);
+}
+
+/*
+ * The one function that turns a record's user bytes into the step's F, Q, u:
+ * the forward pass and the backward pass both call it, so they use
+ * bit-identical matrices.
+ */
+static void step_matrices(const nav7_const_t *mc, const uint8_t *ub,
+                          lkf_sparse_t *F, double *Q, double *u)
+{
+    double du[3], dt;
+    int64_t dt_us;
+    uint32_t nl, flags;
+    user_decode(ub, du, &dt_us, &nl, &flags);
+    dt = (double)dt_us * 1e-6;
+    nav7_transition(mc, dt, du, dt * ((double)nl / 65535.0), F, Q, u);
+}
+
+static int rts_transition(void *ctx, const uint8_t *user, lkf_sparse_t *F,
+                          double *Q, double *u)
+{
+    step_matrices((const nav7_const_t *)ctx, user, F, Q, u);
+    return 0;
+}
+
+static uint32_t pending_flags(const aidnav_t *nav);
+
+/* Write the pending step as record count.steps - 1 (aidnav.h layout). */
+static aidnav_status_t write_pending(const aidnav_t *nav)
+{
+    uint8_t ub[AIDNAV_USER_BYTES];
+    const uint64_t k = nav->count.steps - 1;
+    uint64_t w;
+    memcpy(ub, nav->step_user, sizeof ub);
+    memcpy(&w, ub + 12, 8);
+    w = (w & ~((uint64_t)0xff << 56)) | ((uint64_t)(pending_flags(nav) & 0xffu) << 56);
+    memcpy(ub + 12, &w, 8);
+    if (lkf_store(&nav->kf, &nav->store, k, ub, AIDNAV_USER_BYTES) != LKF_OK)
+        return AIDNAV_E_STORAGE;
+    return AIDNAV_OK;
+}
+
+/* ---- computed quantities (§2, §3) --------------------------------------- */
+
+static void update_velocity(aidnav_t *nav)
+{
+    double R[3][3];
+    int i;
+    rot_nb(nav->roll, nav->pitch, nav->heading_c, R);
+    for (i = 0; i < 2; i++)
+        nav->v_n[i] = R[i][0] * nav->vel_b[0] + R[i][1] * nav->vel_b[1] +
+                      R[i][2] * nav->vel_b[2];
+}
+
+static void update_psi_dot(aidnav_t *nav)
+{
+    double R[3][3], w_in[3], w_nb[3], RM, RN;
+    const double L = nav->origin_lat + nav->p_dr[0] / nav->RM0;
+    const double h = -nav->depth;
+    int i;
+    if (!nav->initialised) {
+        nav->psi_dot = 0.0;
+        return;
+    }
+    radii(L, &RM, &RN);
+    /* w_in = w_ie + w_en (NED) */
+    w_in[0] = OMEGA_E * cos(L) + nav->v_n[1] / (RN + h);
+    w_in[1] = -nav->v_n[0] / (RM + h);
+    w_in[2] = -OMEGA_E * sin(L) - nav->v_n[1] * tan(L) / (RN + h);
+    rot_nb(nav->roll, nav->pitch, nav->psi_g, R);
+    /* w_nb = w_ib - R_nb' w_in */
+    for (i = 0; i < 3; i++)
+        w_nb[i] = nav->rate[i] - (R[0][i] * w_in[0] + R[1][i] * w_in[1] + R[2][i] * w_in[2]);
+    nav->psi_dot = (w_nb[1] * sin(nav->roll) + w_nb[2] * cos(nav->roll)) / cos(nav->pitch);
+}
+
+static int no_lock_at(const aidnav_t *nav, int64_t t)
+{
+    return !nav->have_dvl || !nav->dvl_lock ||
+           (double)(t - nav->t_dvl) * 1e-6 > nav->cfg.dvl_timeout;
+}
+
+/* §1 step 1: integrate from t_prev to t with the held values. */
+static void integrate(aidnav_t *nav, int64_t t)
+{
+    double h;
+    if (!nav->initialised || t <= nav->t_prev) return;
+    h = (double)(t - nav->t_prev) * 1e-6;
+    nav->p_dr[0] += nav->v_n[0] * h;
+    nav->p_dr[1] += nav->v_n[1] * h;
+    nav->psi_g += nav->psi_dot * h;
+    if (no_lock_at(nav, nav->t_prev)) {
+        nav->nolock_step += h;
+        nav->count.nolock_time += h;
+    }
+}
+
+/* ---- steps (§5) --------------------------------------------------------- */
+
+/*
+ * Does a sample at t start a new filter step?  Heading and fix samples always
+ * do (unless at the pending step's own time); others after max_step.
+ */
+static int needs_step(const aidnav_t *nav, int64_t t, int aiding)
+{
+    if (!nav->initialised || t <= nav->t_step) return 0;
+    return aiding || (double)(t - nav->t_step) * 1e-6 > nav->cfg.max_step;
+}
+
+/* Checks and the storage write of a new step at t; no state change. */
+static aidnav_status_t step_prepare(const aidnav_t *nav, int64_t t)
+{
+    if (t - nav->t_step >= DT_US_MAX) return AIDNAV_E_GAP;
+    return write_pending(nav);
+}
+
+/* After integrate(nav, t): propagate the filter to t (the new pending step). */
+static void step_commit(aidnav_t *nav, int64_t t)
+{
+    lkf_sparse_t F;
+    double Q[LKF_NPACK(NAV7_N)], u[NAV7_N];
+    float du[3];
+    const int64_t dt_us = t - nav->t_step;
+    const double dt = (double)dt_us * 1e-6;
+    double share;
+    uint32_t nl16;
+    uint32_t flags = 0;
+
+    /* Increments of the computed quantities, rounded to float for the record
+     * and fed back so that the model's sums track p_DR, psi_g within one
+     * float rounding of a single increment. */
+    du[0] = (float)(nav->p_dr[0] - nav->p_model[0]);
+    du[1] = (float)(nav->p_dr[1] - nav->p_model[1]);
+    du[2] = (float)(nav->psi_g - nav->psi_model);
+    nav->p_model[0] += (double)du[0];
+    nav->p_model[1] += (double)du[1];
+    nav->psi_model += (double)du[2];
+
+    share = dt > 0.0 ? nav->nolock_step / dt : 0.0;
+    if (share > 1.0) share = 1.0;
+    nl16 = (uint32_t)floor(share * 65535.0 + 0.5);
+    if (nl16) flags |= AIDNAV_F_NO_BOTTOM_LOCK;
+
+    nav->count.steps++;
+    user_encode(nav->step_user, du, dt_us, nl16, 0);
+    step_matrices(&nav->mc, nav->step_user, &F, Q, u);
+    lkf_predict(&nav->kf, &F, Q, u);   /* inputs finite by construction */
+
+    nav->t_step = t;
+    nav->nolock_step = 0.0;
+    nav->step_flags = flags;
+    nav->p_dr_step[0] = nav->p_dr[0];
+    nav->p_dr_step[1] = nav->p_dr[1];
+    nav->psi_g_step = nav->psi_g;
+}
+
+/*
+ * Common front of every sample: time order, then (if a step starts) the
+ * storage write.  Returns with nothing changed on failure; on success the
+ * caller calls sample_advance.
+ */
+static aidnav_status_t sample_check(const aidnav_t *nav, int64_t t, int aiding,
+                                    int *step)
+{
+    if (nav->t_prev != INT64_MIN && t < nav->t_prev) return AIDNAV_E_TIME;
+    *step = needs_step(nav, t, aiding);
+    if (*step) return step_prepare(nav, t);
+    return AIDNAV_OK;
+}
+
+static void sample_advance(aidnav_t *nav, int64_t t, int step)
+{
+    integrate(nav, t);
+    if (step) step_commit(nav, t);
+    nav->t_prev = t;
+}
+
+/* ---- samples ------------------------------------------------------------ */
+
+aidnav_status_t aidnav_attitude(aidnav_t *nav, const aidnav_attitude_t *s)
+{
+    aidnav_status_t st;
+    int step, i;
+    if (!nav || !s) return AIDNAV_E_ARG;
+    if (!fin(s->roll) || !fin(s->pitch) || !fin(s->rate[0]) || !fin(s->rate[1]) ||
+        !fin(s->rate[2]))
+        return AIDNAV_E_NONFINITE;
+    if (fabs(s->roll) >= PI || fabs(s->pitch) >= 0.5 * PI - 0.01)
+        return AIDNAV_E_RANGE;
+    for (i = 0; i < 3; i++)
+        if (fabs(s->rate[i]) > 10.0) return AIDNAV_E_RANGE;
+    if ((st = sample_check(nav, s->utime, 0, &step)) != AIDNAV_OK) return st;
+    sample_advance(nav, s->utime, step);
+    nav->roll = s->roll;
+    nav->pitch = s->pitch;
+    for (i = 0; i < 3; i++) nav->rate[i] = s->rate[i];
+    nav->have_attitude = 1;
+    nav->t_attitude = s->utime;
+    nav->count.attitude++;
+    update_velocity(nav);
+    update_psi_dot(nav);
+    return AIDNAV_OK;
+}
+
+aidnav_status_t aidnav_dvl(aidnav_t *nav, const aidnav_dvl_t *s)
+{
+    aidnav_status_t st;
+    const double *r;
+    int step, i;
+    if (!nav || !s) return AIDNAV_E_ARG;
+    for (i = 0; i < 3; i++)
+        if (!fin(s->velocity[i])) return AIDNAV_E_NONFINITE;
+    if (s->bottom_lock)
+        for (i = 0; i < 3; i++)
+            if (fabs(s->velocity[i]) > 20.0) return AIDNAV_E_RANGE;
+    if ((st = sample_check(nav, s->utime, 0, &step)) != AIDNAV_OK) return st;
+    sample_advance(nav, s->utime, step);
+    nav->have_dvl = 1;
+    nav->t_dvl = s->utime;
+    nav->dvl_lock = s->bottom_lock ? 1 : 0;
+    if (s->bottom_lock) {
+        /* v_b = v_d - w x r_dvl (§2) */
+        r = nav->cfg.lever_dvl;
+        nav->vel_b[0] = s->velocity[0] - (nav->rate[1] * r[2] - nav->rate[2] * r[1]);
+        nav->vel_b[1] = s->velocity[1] - (nav->rate[2] * r[0] - nav->rate[0] * r[2]);
+        nav->vel_b[2] = s->velocity[2] - (nav->rate[0] * r[1] - nav->rate[1] * r[0]);
+    }
+    nav->count.dvl++;
+    update_velocity(nav);
+    return AIDNAV_OK;
+}
+
+aidnav_status_t aidnav_depth(aidnav_t *nav, const aidnav_depth_t *s)
+{
+    aidnav_status_t st;
+    int step;
+    if (!nav || !s) return AIDNAV_E_ARG;
+    if (!fin(s->depth)) return AIDNAV_E_NONFINITE;
+    if (s->depth <= -100.0 || s->depth >= 12000.0) return AIDNAV_E_RANGE;
+    if ((st = sample_check(nav, s->utime, 0, &step)) != AIDNAV_OK) return st;
+    sample_advance(nav, s->utime, step);
+    nav->depth = s->depth;
+    nav->have_depth = 1;
+    nav->count.depth++;
+    return AIDNAV_OK;
+}
+
+aidnav_status_t aidnav_heading(aidnav_t *nav, const aidnav_heading_t *s)
+{
+    aidnav_status_t st;
+    lkf_row_t h;
+    double pred, z;
+    int step;
+    if (!nav || !s) return AIDNAV_E_ARG;
+    if (!fin(s->heading)) return AIDNAV_E_NONFINITE;
+    if (fabs(s->heading) > 100.0) return AIDNAV_E_RANGE;
+    if ((st = sample_check(nav, s->utime, 1, &step)) != AIDNAV_OK) return st;
+    sample_advance(nav, s->utime, step);
+    nav->heading_c = wrap_2pi(s->heading + nav->cfg.declination);
+    nav->have_heading = 1;
+    nav->count.heading++;
+    update_velocity(nav);
+    if (!nav->initialised) return AIDNAV_OK;
+    /* §6 heading: z = psi_c = psi + c_psi + w; the measurement is unwrapped
+     * next to its prediction. */
+    nav7_row_heading(&h);
+    pred = nav->kf.x[NAV7_PSI] + nav->kf.x[NAV7_CPSI];
+    z = pred + wrap_pi(nav->heading_c - pred);
+    lkf_update_scalar(&nav->kf, &h, z, 0.0,
+                      nav->cfg.model.compass_white_sigma * nav->cfg.model.compass_white_sigma,
+                      NULL);
+    nav->step_flags |= AIDNAV_F_HEADING_USED;
+    nav->count.headings_used++;
+    return AIDNAV_OK;
+}
+
+/* The fix's reference-point position in local metres and its white sigmas. */
+static void fix_local(const aidnav_t *nav, const aidnav_fix_t *s, double lat0,
+                      double lon0, double RM0, double RN0, double p[2], double sw[2])
+{
+    double R[3][3], slant, sig;
+    const double *r = nav->cfg.lever_transponder;
+    int i;
+    p[0] = (s->latitude - lat0) * RM0;
+    p[1] = wrap_pi(s->longitude - lon0) * RN0 * cos(lat0);
+    /* transponder at p + R_nb r_tp (§6), with held attitude and compass */
+    rot_nb(nav->roll, nav->pitch, nav->heading_c, R);
+    for (i = 0; i < 2; i++) p[i] -= R[i][0] * r[0] + R[i][1] * r[1] + R[i][2] * r[2];
+    slant = s->slant_range > 0.0 ? s->slant_range
+            : s->depth > 0.0     ? s->depth
+            : nav->depth > 0.0   ? nav->depth
+                                 : 0.0;
+    sig = sqrt(nav->cfg.fix_white_a * nav->cfg.fix_white_a +
+               nav->cfg.fix_white_k * slant * nav->cfg.fix_white_k * slant);
+    sw[0] = s->sigma_north > 0.0 ? s->sigma_north : sig;
+    sw[1] = s->sigma_east > 0.0 ? s->sigma_east : sig;
+}
+
+static aidnav_status_t initialise(aidnav_t *nav, const aidnav_fix_t *s,
+                                  aidnav_fix_result_t *res)
+{
+    double lat0 = s->latitude, lon0 = s->longitude, RM0, RN0, p[2], sw[2];
+    double x0[NAV7_N], P0[NAV7_N * NAV7_N];
+    if (nav->cfg.use_origin) {
+        lat0 = nav->cfg.origin_latitude;
+        lon0 = nav->cfg.origin_longitude;
+    }
+    radii(lat0, &RM0, &RN0);
+    fix_local(nav, s, lat0, lon0, RM0, RN0, p, sw);
+    nav7_initial(&nav->mc, p, sw, nav->heading_c, x0, P0);
+    if (lkf_init(&nav->kf, NAV7_N, x0, P0) != LKF_OK) return AIDNAV_E_NUMERIC;
+    nav->origin_lat = lat0;
+    nav->origin_lon = lon0;
+    nav->RM0 = RM0;
+    nav->RN0 = RN0;
+    nav->initialised = 1;
+    nav->t_init = nav->t_step = nav->t_prev = s->utime;
+    nav->t_last_fix_used = s->utime;
+    nav->p_dr[0] = nav->p_model[0] = nav->p_dr_step[0] = p[0];
+    nav->p_dr[1] = nav->p_model[1] = nav->p_dr_step[1] = p[1];
+    nav->psi_g = nav->psi_model = nav->psi_g_step = nav->heading_c;
+    nav->count.steps = 1;
+    {
+        const float zero[3] = {0.0f, 0.0f, 0.0f};
+        user_encode(nav->step_user, zero, 0, 0, 0);
+    }
+    nav->step_flags = 0;
+    update_psi_dot(nav);
+    if (res) {
+        res->used_for_init = 1;
+        res->sigma[0] = sw[0];
+        res->sigma[1] = sw[1];
+    }
+    return AIDNAV_OK;
+}
+
+aidnav_status_t aidnav_fix(aidnav_t *nav, const aidnav_fix_t *s,
+                           aidnav_fix_result_t *res)
+{
+    aidnav_fix_result_t r;
+    aidnav_status_t st;
+    lkf_row_t H[2];
+    double p[2], sw[2], R[4], nu[2], nis;
+    int step;
+    if (!nav || !s) return AIDNAV_E_ARG;
+    if (!fin(s->latitude) || !fin(s->longitude) || !fin(s->depth) ||
+        !fin(s->slant_range) || !fin(s->sigma_north) || !fin(s->sigma_east))
+        return AIDNAV_E_NONFINITE;
+    if (fabs(s->latitude) > 0.5 * PI - 1e-6 || fabs(s->longitude) > TWO_PI ||
+        s->depth > 12000.0 || s->slant_range > 20000.0 || s->sigma_north > 1e4 ||
+        s->sigma_east > 1e4)
+        return AIDNAV_E_RANGE;
+    memset(&r, 0, sizeof r);
+    r.threshold = nav->gate_threshold;
+    if (!nav->initialised) {
+        if (nav->t_prev != INT64_MIN && s->utime < nav->t_prev) return AIDNAV_E_TIME;
+        if (nav->have_heading && nav->have_attitude) {
+            if ((st = initialise(nav, s, &r)) != AIDNAV_OK) return st;
+        } else {
+            nav->t_prev = s->utime;
+        }
+        nav->count.fix++;
+        if (res) *res = r;
+        return AIDNAV_OK;
+    }
+    if ((st = sample_check(nav, s->utime, 1, &step)) != AIDNAV_OK) return st;
+    sample_advance(nav, s->utime, step);
+    nav->count.fix++;
+
+    fix_local(nav, s, nav->origin_lat, nav->origin_lon, nav->RM0, nav->RN0, p, sw);
+    nav7_rows_fix(H);
+    R[0] = sw[0] * sw[0];
+    R[1] = R[2] = 0.0;
+    R[3] = sw[1] * sw[1];
+    r.sigma[0] = sw[0];
+    r.sigma[1] = sw[1];
+    /* §6 gate: NIS = nu' S^-1 nu against the chi-square 2-dof quantile. */
+    if (lkf_innovation(&nav->kf, 2, H, p, NULL, R, nu, NULL, &nis) != LKF_OK)
+        return AIDNAV_E_NUMERIC;
+    r.nis = nis;
+    r.innovation[0] = nu[0];
+    r.innovation[1] = nu[1];
+    if (nis > nav->gate_threshold) {
+        nav->count.consecutive_rejections++;
+        if (nav->count.consecutive_rejections < nav->cfg.gate_reset) {
+            nav->count.fixes_rejected++;
+            nav->step_flags |= AIDNAV_F_FIX_REJECTED;
+            if (res) *res = r;
+            return AIDNAV_OK;
+        }
+        /* Recovery: a run of rejections means the filter, not the fixes, is
+         * off.  Widen the position covariance by the innovation and apply. */
+        {
+            double add[LKF_NPACK(NAV7_N)] = {0};
+            add[0] = nu[0] * nu[0];                 /* (p_N, p_N) */
+            add[NAV7_N] = nu[1] * nu[1];            /* (p_E, p_E) */
+            lkf_add_cov(&nav->kf, add);
+        }
+        r.recovery = 1;
+        nav->count.gate_recoveries++;
+        nav->step_flags |= AIDNAV_F_RECOVERY;
+    }
+    lkf_update(&nav->kf, 2, H, p, NULL, R);
+    nav->count.consecutive_rejections = 0;
+    nav->count.fixes_used++;
+    nav->step_flags |= AIDNAV_F_FIX_USED;
+    nav->t_last_fix_used = s->utime;
+    r.accepted = 1;
+    if (res) *res = r;
+    return AIDNAV_OK;
+}
+
+/* ---- outputs ------------------------------------------------------------ */
+
+void aidnav_to_latlon(const aidnav_t *nav, double north, double east,
+                      double *lat, double *lon)
+{
+    *lat = nav->origin_lat + north / nav->RM0;
+    *lon = wrap_pi(nav->origin_lon + east / (nav->RN0 * cos(nav->origin_lat)));
+}
+
+static void fill_solution(const aidnav_t *nav, int64_t t, const double *x,
+                          const double *Pm /* LKF_NMAX x LKF_NMAX */, uint32_t flags,
+                          aidnav_solution_t *o)
+{
+#define P(i, j) Pm[(i) * LKF_NMAX + (j)]
+    memset(o, 0, sizeof *o);
+    o->utime = t;
+    o->north = x[NAV7_PN];
+    o->east = x[NAV7_PE];
+    aidnav_to_latlon(nav, o->north, o->east, &o->latitude, &o->longitude);
+    o->heading = wrap_2pi(x[NAV7_PSI]);
+    o->sigma_north = sqrt(P(NAV7_PN, NAV7_PN));
+    o->sigma_east = sqrt(P(NAV7_PE, NAV7_PE));
+    o->cov_north_east = P(NAV7_PN, NAV7_PE);
+    o->sigma_heading = sqrt(P(NAV7_PSI, NAV7_PSI));
+    o->compass_error = x[NAV7_CPSI];
+    o->gyro_error = x[NAV7_BG];
+    o->fix_error_north = x[NAV7_CN];
+    o->fix_error_east = x[NAV7_CE];
+    o->sigma_compass_error = sqrt(P(NAV7_CPSI, NAV7_CPSI));
+    o->flags = flags;
+#undef P
+}
+
+static uint32_t status_flags(const aidnav_t *nav, int64_t t)
+{
+    uint32_t f = 0;
+    if ((double)(t - nav->t_last_fix_used) * 1e-6 > nav->cfg.fix_timeout)
+        f |= AIDNAV_F_NO_FIX;
+    if (!nav->have_attitude ||
+        (double)(t - nav->t_attitude) * 1e-6 > nav->cfg.attitude_timeout)
+        f |= AIDNAV_F_NO_ATTITUDE;
+    return f;
+}
+
+static uint32_t pending_flags(const aidnav_t *nav)
+{
+    uint32_t f = nav->step_flags | status_flags(nav, nav->t_step);
+    if (!(f & (AIDNAV_F_FIX_USED | AIDNAV_F_FIX_REJECTED | AIDNAV_F_HEADING_USED)))
+        f |= AIDNAV_F_PROPAGATE_ONLY;
+    return f;
+}
+
+aidnav_status_t aidnav_solution(const aidnav_t *nav, aidnav_solution_t *out)
+{
+    if (!nav || !out) return AIDNAV_E_ARG;
+    if (!nav->initialised) return AIDNAV_E_NOT_INIT;
+    fill_solution(nav, nav->t_step, nav->kf.x, &nav->kf.P[0][0], pending_flags(nav), out);
+    return AIDNAV_OK;
+}
+
+aidnav_status_t aidnav_solution_now(const aidnav_t *nav, aidnav_solution_t *out)
+{
+    aidnav_status_t st = aidnav_solution(nav, out);
+    if (st != AIDNAV_OK) return st;
+    /* Carry the step's estimate forward with the dead reckoning since the
+     * step; sigmas stay those of the step (the extrapolation is at most
+     * max_step long). */
+    out->utime = nav->t_prev;
+    out->north += nav->p_dr[0] - nav->p_dr_step[0];
+    out->east += nav->p_dr[1] - nav->p_dr_step[1];
+    aidnav_to_latlon(nav, out->north, out->east, &out->latitude, &out->longitude);
+    out->heading = wrap_2pi(nav->kf.x[NAV7_PSI] + (nav->psi_g - nav->psi_g_step));
+    out->flags = (out->flags & ~(uint32_t)(AIDNAV_F_NO_FIX | AIDNAV_F_NO_ATTITUDE)) |
+                 status_flags(nav, nav->t_prev);
+    return AIDNAV_OK;
+}
+
+aidnav_status_t aidnav_deadreckon(const aidnav_t *nav, aidnav_deadreckon_t *o)
+{
+    if (!nav || !o) return AIDNAV_E_ARG;
+    if (!nav->initialised) return AIDNAV_E_NOT_INIT;
+    memset(o, 0, sizeof *o);
+    o->utime = nav->t_prev;
+    o->north = nav->p_dr[0];
+    o->east = nav->p_dr[1];
+    aidnav_to_latlon(nav, o->north, o->east, &o->latitude, &o->longitude);
+    o->heading_compass = nav->heading_c;
+    o->heading_gyro = wrap_2pi(nav->psi_g);
+    o->roll = nav->roll;
+    o->pitch = nav->pitch;
+    o->depth = nav->depth;
+    o->velocity_north = nav->v_n[0];
+    o->velocity_east = nav->v_n[1];
+    o->flags = status_flags(nav, nav->t_prev) |
+               (no_lock_at(nav, nav->t_prev) ? AIDNAV_F_NO_BOTTOM_LOCK : 0u);
+    return AIDNAV_OK;
+}
+
+const aidnav_counters_t *aidnav_counters(const aidnav_t *nav)
+{
+    return nav ? &nav->count : (const aidnav_counters_t *)0;
+}
+
+uint64_t aidnav_record_count(const aidnav_t *nav)
+{
+    return nav && nav->initialised ? nav->count.steps : 0;
+}
+
+aidnav_status_t aidnav_finish(aidnav_t *nav)
+{
+    aidnav_status_t st;
+    if (!nav) return AIDNAV_E_ARG;
+    if (!nav->initialised) return AIDNAV_E_NOT_INIT;
+    if (nav->finished) return AIDNAV_E_ARG;
+    if ((st = write_pending(nav)) != AIDNAV_OK) return st;
+    nav->finished = 1;
+    return AIDNAV_OK;
+}
+
+aidnav_status_t aidnav_smooth(aidnav_t *nav, aidnav_solution_fn cb, void *ctx)
+{
+    aidnav_solution_t sol;
+    double x[NAV7_N], Pf[NAV7_N * NAV7_N], P[LKF_NMAX][LKF_NMAX];
+    uint8_t ub[AIDNAV_USER_BYTES];
+    int64_t t;
+    uint64_t k;
+    lkf_status_t ls;
+    int i, j;
+    if (!nav || !cb) return AIDNAV_E_ARG;
+    if (!nav->finished || nav->smoothed) return AIDNAV_E_ARG;
+    ls = lkf_smooth(&nav->rts, &nav->store, NAV7_N, AIDNAV_USER_BYTES,
+                    nav->count.steps, rts_transition, &nav->mc);
+    nav->smoothed = 1;
+    if (ls == LKF_E_STORAGE) return AIDNAV_E_STORAGE;
+    if (ls != LKF_OK) return AIDNAV_E_NUMERIC;
+    /* Forward over the smoothed records: utime from the step lengths. */
+    t = nav->t_init;
+    memset(P, 0, sizeof P);
+    for (k = 0; k < nav->count.steps; k++) {
+        double du[3];
+        int64_t dt_us;
+        uint32_t nl, flags;
+        if (lkf_load(&nav->store, NAV7_N, AIDNAV_USER_BYTES, k, x, Pf, ub) != LKF_OK)
+            return AIDNAV_E_STORAGE;
+        user_decode(ub, du, &dt_us, &nl, &flags);
+        t += dt_us;
+        for (i = 0; i < NAV7_N; i++)
+            for (j = 0; j < NAV7_N; j++) P[i][j] = Pf[i * NAV7_N + j];
+        fill_solution(nav, t, x, &P[0][0], flags | AIDNAV_F_SMOOTHED, &sol);
+        if (cb(ctx, &sol) != 0) return AIDNAV_E_CALLBACK;
+    }
+    return AIDNAV_OK;
+}

@@ -1,0 +1,245 @@
+/*
+ * aidnav_store_file.c — storage in a file of fixed-size records (contract
+ * and file layout in aidnav_store_file.h).  The only translation unit of
+ * the core that does I/O; it does not allocate (the block buffer is part of
+ * aidnav_file_t).
+ */
+#include "aidnav_store_file.h"
+
+#include <errno.h>
+#include <stdarg.h>
+#include <string.h>
+
+static const char MAGIC[8] = {'A', 'I', 'D', 'N', 'A', 'V', 'S', 'T'};
+
+static int fail(aidnav_file_t *fs, const char *fmt, ...)
+{
+    va_list ap;
+    int n = snprintf(fs->err, sizeof fs->err, "%s: ", fs->path);
+    va_start(ap, fmt);
+    if (n > 0 && (size_t)n < sizeof fs->err)
+        vsnprintf(fs->err + n, sizeof fs->err - (size_t)n, fmt, ap);
+    va_end(ap);
+    return -1;
+}
+
+const char *aidnav_file_error(const aidnav_file_t *fs) { return fs->err; }
+
+static void put32(uint8_t *p, uint32_t v)
+{
+    p[0] = (uint8_t)v; p[1] = (uint8_t)(v >> 8); p[2] = (uint8_t)(v >> 16); p[3] = (uint8_t)(v >> 24);
+}
+static void put64(uint8_t *p, uint64_t v) { put32(p, (uint32_t)v); put32(p + 4, (uint32_t)(v >> 32)); }
+static uint32_t get32(const uint8_t *p)
+{
+    return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+}
+static uint64_t get64(const uint8_t *p) { return (uint64_t)get32(p) | (uint64_t)get32(p + 4) << 32; }
+
+static void encode_header(const aidnav_file_header_t *h, uint8_t *b)
+{
+    const uint32_t order = 0x01020304u;
+    const double one = 1.0;
+    memset(b, 0, AIDNAV_FILE_HEADER_SIZE);
+    memcpy(b, MAGIC, 8);
+    put32(b + 8, AIDNAV_FILE_VERSION);
+    put32(b + 12, AIDNAV_FILE_HEADER_SIZE);
+    put32(b + 16, h->record_size);
+    put32(b + 20, h->n);
+    put32(b + 24, h->user_bytes);
+    memcpy(b + 28, &order, 4);
+    memcpy(b + 32, &one, 8);
+    put64(b + 40, h->config_hash);
+    put64(b + 48, h->count);
+    put32(b + 56, h->state);
+    memcpy(b + 64, h->meta, AIDNAV_FILE_META_SIZE);
+}
+
+static int records_per_block(const aidnav_file_t *fs)
+{
+    return (int)(AIDNAV_FILE_BLOCK / fs->hdr.record_size);
+}
+
+static void reset(aidnav_file_t *fs, const char *path)
+{
+    memset(fs, 0, offsetof(aidnav_file_t, blk));
+    fs->blk_first = 0;
+    fs->blk_n = 0;
+    fs->blk_dirty = 0;
+    fs->err[0] = '\0';
+    snprintf(fs->path, sizeof fs->path, "%s", path ? path : "(null)");
+}
+
+int aidnav_file_create(aidnav_file_t *fs, const char *path,
+                       const aidnav_file_header_t *hdr)
+{
+    uint8_t b[AIDNAV_FILE_HEADER_SIZE];
+    reset(fs, path);
+    if (!path || !hdr || hdr->record_size == 0 || hdr->record_size > AIDNAV_FILE_BLOCK)
+        return fail(fs, "bad storage parameters");
+    fs->f = fopen(path, "w+b");
+    if (!fs->f) return fail(fs, "cannot create storage file: %s", strerror(errno));
+    fs->hdr = *hdr;
+    fs->hdr.count = 0;
+    fs->hdr.state = 0;
+    encode_header(&fs->hdr, b);
+    if (fwrite(b, 1, sizeof b, fs->f) != sizeof b) {
+        fclose(fs->f);
+        fs->f = NULL;
+        return fail(fs, "cannot write storage header: %s", strerror(errno));
+    }
+    return 0;
+}
+
+int aidnav_file_open(aidnav_file_t *fs, const char *path,
+                     const aidnav_file_header_t *expect)
+{
+    uint8_t b[AIDNAV_FILE_HEADER_SIZE];
+    uint32_t order;
+    double one;
+    long end;
+    uint64_t need;
+    reset(fs, path);
+    if (!path) return fail(fs, "no path");
+    fs->f = fopen(path, "r+b");
+    if (!fs->f) return fail(fs, "cannot open storage file: %s", strerror(errno));
+#define REJECT(...) do { fclose(fs->f); fs->f = NULL; return fail(fs, __VA_ARGS__); } while (0)
+    if (fread(b, 1, sizeof b, fs->f) != sizeof b)
+        REJECT("not an aidnav storage file (shorter than its %u-byte header)",
+               AIDNAV_FILE_HEADER_SIZE);
+    if (memcmp(b, MAGIC, 8) != 0) REJECT("not an aidnav storage file (bad magic)");
+    if (get32(b + 8) != AIDNAV_FILE_VERSION)
+        REJECT("storage format version %u, this build reads %u", get32(b + 8),
+               AIDNAV_FILE_VERSION);
+    if (get32(b + 12) != AIDNAV_FILE_HEADER_SIZE) REJECT("bad header size %u", get32(b + 12));
+    memcpy(&order, b + 28, 4);
+    memcpy(&one, b + 32, 8);
+    if (order != 0x01020304u || one != 1.0)
+        REJECT("records written with another byte order or double format");
+    fs->hdr.record_size = get32(b + 16);
+    fs->hdr.n = get32(b + 20);
+    fs->hdr.user_bytes = get32(b + 24);
+    fs->hdr.config_hash = get64(b + 40);
+    fs->hdr.count = get64(b + 48);
+    fs->hdr.state = get32(b + 56);
+    memcpy(fs->hdr.meta, b + 64, AIDNAV_FILE_META_SIZE);
+    if (fs->hdr.record_size == 0 || fs->hdr.record_size > AIDNAV_FILE_BLOCK)
+        REJECT("bad record size %u", fs->hdr.record_size);
+    if (expect) {
+        if (expect->record_size != fs->hdr.record_size || expect->n != fs->hdr.n ||
+            expect->user_bytes != fs->hdr.user_bytes)
+            REJECT("records of another layout (record size %u, n %u, user bytes %u; "
+                   "expected %u, %u, %u)", fs->hdr.record_size, fs->hdr.n,
+                   fs->hdr.user_bytes, expect->record_size, expect->n, expect->user_bytes);
+        if (expect->config_hash != fs->hdr.config_hash)
+            REJECT("records written with another configuration (hash %016llx, "
+                   "expected %016llx)", (unsigned long long)fs->hdr.config_hash,
+                   (unsigned long long)expect->config_hash);
+    }
+    if (fs->hdr.state == 0) REJECT("storage file was not closed (incomplete forward pass)");
+    if (fseek(fs->f, 0, SEEK_END) != 0 || (end = ftell(fs->f)) < 0)
+        REJECT("cannot size storage file: %s", strerror(errno));
+    need = AIDNAV_FILE_HEADER_SIZE + fs->hdr.count * fs->hdr.record_size;
+    if ((uint64_t)end < need)
+        REJECT("truncated: %ld bytes, the header's %llu records need %llu", end,
+               (unsigned long long)fs->hdr.count, (unsigned long long)need);
+#undef REJECT
+    fs->count = fs->hdr.count;
+    return 0;
+}
+
+/* Write back the block buffer if it holds changes. */
+static int flush_block(aidnav_file_t *fs)
+{
+    const size_t rs = fs->hdr.record_size;
+    if (!fs->blk_dirty || fs->blk_n == 0) return 0;
+    if (fseek(fs->f, (long)(AIDNAV_FILE_HEADER_SIZE + fs->blk_first * rs), SEEK_SET) != 0 ||
+        fwrite(fs->blk, rs, fs->blk_n, fs->f) != fs->blk_n)
+        return fail(fs, "write failed at record %llu: %s",
+                    (unsigned long long)fs->blk_first, strerror(errno));
+    fs->blk_dirty = 0;
+    return 0;
+}
+
+/* Make the block buffer hold record k: blocks are aligned to multiples of
+ * records_per_block, so a reverse scan reads each block once. */
+static int load_block(aidnav_file_t *fs, uint64_t k)
+{
+    const size_t rs = fs->hdr.record_size;
+    const uint64_t per = (uint64_t)records_per_block(fs);
+    const uint64_t first = k / per * per;
+    uint64_t n;
+    if (fs->blk_n && first == fs->blk_first) return 0;
+    if (flush_block(fs) != 0) return -1;
+    n = fs->count > first ? fs->count - first : 0;
+    if (n > per) n = per;
+    fs->blk_first = first;
+    fs->blk_n = 0;
+    if (n) {
+        if (fseek(fs->f, (long)(AIDNAV_FILE_HEADER_SIZE + first * rs), SEEK_SET) != 0 ||
+            fread(fs->blk, rs, (size_t)n, fs->f) != n)
+            return fail(fs, "read failed at record %llu (file truncated?)",
+                        (unsigned long long)first);
+    }
+    fs->blk_n = (uint32_t)n;
+    return 0;
+}
+
+static int file_write(void *ctx, uint64_t k, const uint8_t *rec, size_t size)
+{
+    aidnav_file_t *fs = (aidnav_file_t *)ctx;
+    const uint64_t per = (uint64_t)records_per_block(fs);
+    if (!fs->f || size != fs->hdr.record_size) return fail(fs, "bad record size %zu", size);
+    if (k > fs->count) return fail(fs, "record %llu written out of order", (unsigned long long)k);
+    if (load_block(fs, k) != 0) return -1;
+    if (k - fs->blk_first >= per) return fail(fs, "internal block error");
+    memcpy(fs->blk + (k - fs->blk_first) * size, rec, size);
+    if (k - fs->blk_first >= fs->blk_n) fs->blk_n = (uint32_t)(k - fs->blk_first + 1);
+    fs->blk_dirty = 1;
+    if (k == fs->count) fs->count++;
+    return 0;
+}
+
+static int file_read(void *ctx, uint64_t k, uint8_t *rec, size_t size)
+{
+    aidnav_file_t *fs = (aidnav_file_t *)ctx;
+    if (!fs->f || size != fs->hdr.record_size) return fail(fs, "bad record size %zu", size);
+    if (k >= fs->count) return fail(fs, "record %llu beyond the %llu records",
+                                    (unsigned long long)k, (unsigned long long)fs->count);
+    if (load_block(fs, k) != 0) return -1;
+    memcpy(rec, fs->blk + (k - fs->blk_first) * size, size);
+    return 0;
+}
+
+void aidnav_file_set_state(aidnav_file_t *fs, uint32_t state) { fs->hdr.state = state; }
+
+void aidnav_file_set_meta(aidnav_file_t *fs, const void *meta, size_t size)
+{
+    memset(fs->hdr.meta, 0, AIDNAV_FILE_META_SIZE);
+    memcpy(fs->hdr.meta, meta, size < AIDNAV_FILE_META_SIZE ? size : AIDNAV_FILE_META_SIZE);
+}
+
+int aidnav_file_close(aidnav_file_t *fs)
+{
+    uint8_t b[AIDNAV_FILE_HEADER_SIZE];
+    int rc = 0;
+    if (!fs->f) return fail(fs, "not open");
+    if (flush_block(fs) != 0) rc = -1;
+    fs->hdr.count = fs->count;
+    if (fs->hdr.state == 0) fs->hdr.state = 1;
+    encode_header(&fs->hdr, b);
+    if (rc == 0 && (fseek(fs->f, 0, SEEK_SET) != 0 || fwrite(b, 1, sizeof b, fs->f) != sizeof b))
+        rc = fail(fs, "cannot write storage header: %s", strerror(errno));
+    if (fclose(fs->f) != 0 && rc == 0) rc = fail(fs, "close failed: %s", strerror(errno));
+    fs->f = NULL;
+    return rc;
+}
+
+lkf_storage_t aidnav_file_storage(aidnav_file_t *fs)
+{
+    lkf_storage_t s;
+    s.ctx = fs;
+    s.write = file_write;
+    s.read = file_read;
+    return s;
+}
