@@ -1,0 +1,15 @@
+# CAN and serial loggers/replayers (issue 6): tools/aidnav_{can2lcm,lcm2can,
+# serial2lcm,fixcombine}.py, DBC in fixtures/can, docs in docs/CAN-SERIAL.md.
+PY_TOOLS += can2lcm lcm2can serial2lcm fixcombine
+
+CANSERIAL_TESTS := $(wildcard tests/python/test_canserial*.py)
+CANSERIAL_BINS  := $(BUILD)/bin/aidnav-can2lcm $(BUILD)/bin/aidnav-lcm2can \
+                   $(BUILD)/bin/aidnav-serial2lcm $(BUILD)/bin/aidnav-fixcombine
+
+TEST_SUITES += test-canserial
+.PHONY: test-canserial
+test-canserial: $(LCMGEN_STAMP) $(CANSERIAL_BINS)
+	@mkdir -p $(RESULTS)
+	PYTHONPATH="$(PYTHONPATH_TOOLS)" $(PY) -m pytest -q -p no:cacheprovider \
+	    --junitxml=$(RESULTS)/test-canserial.xml $(CANSERIAL_TESTS)
+HELP_LINES += "make~test-canserial~~CAN/serial~loggers,~replayers,~parsers~and~fixcombine~tests"

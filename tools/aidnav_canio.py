@@ -1,0 +1,209 @@
+"""CAN dump reading that survives bad records, and small shared helpers.
+
+python-can's LogReader generators stop at the first line they cannot parse
+(candump -L, CSV) or skip it silently (TRC).  `read_dump` feeds the reader
+through a line counter; when the reader raises, the bad line is reported
+with its number and a fresh reader continues after it (with the file's
+header lines replayed, so ASC/TRC keep their base and start time).
+Binary formats (BLF) cannot be resynchronised: the error is reported with
+the frame index and the rest of that file is lost (said so in the report).
+"""
+import itertools
+import logging
+import os
+
+import can
+
+TEXT_SUFFIXES = {".log", ".asc", ".trc", ".csv"}
+SUFFIXES = TEXT_SUFFIXES | {".blf", ".mf4", ".db"}
+
+
+class _Lines:
+    """A text file-like object over an iterator of lines, counting them."""
+
+    def __init__(self, lines, first_lineno, name):
+        self._it = iter(lines)
+        self.lineno = first_lineno - 1
+        self.name = name
+        self.closed = False
+
+    def __iter__(self):
+        return self
+
+    def __next__(self):
+        line = next(self._it)
+        self.lineno += 1
+        return line
+
+    def readline(self):
+        try:
+            return next(self)
+        except StopIteration:
+            return ""
+
+    def read(self, *_):
+        return "".join(self)
+
+    def close(self):
+        self.closed = True
+
+    def reconfigure(self, **_):
+        pass
+
+
+class _WarnCounter(logging.Handler):
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.records = []
+
+    def emit(self, record):
+        self.records.append(record.getMessage())
+
+
+def _reader(suffix, fileobj):
+    if suffix == ".asc":
+        return can.ASCReader(fileobj, relative_timestamp=False)
+    if suffix == ".log":
+        return can.CanutilsLogReader(fileobj)
+    if suffix == ".csv":
+        return can.CSVReader(fileobj)
+    if suffix == ".trc":
+        return can.TRCReader(fileobj)
+    raise AssertionError(suffix)
+
+
+def read_dump(path, on_error):
+    """Yield (record_no, can.Message) from a dump; record_no is the line
+    number for text formats and the frame index for binary ones.
+    on_error(path, where, reason) is called for each bad record."""
+    suffix = os.path.splitext(path)[1].lower()
+    if suffix not in SUFFIXES:
+        raise ValueError(f"{path}: unknown CAN dump format {suffix!r} "
+                         f"(use one of {', '.join(sorted(SUFFIXES))})")
+    if suffix not in TEXT_SUFFIXES:
+        n = 0
+        try:
+            for msg in can.LogReader(path):
+                n += 1
+                yield n, msg
+        except Exception as e:
+            on_error(path, f"frame {n + 1}", f"{type(e).__name__}: {e} (rest of file lost)")
+        return
+    warn = _WarnCounter()
+    trc_log = logging.getLogger("can.io.trc")
+    trc_log.addHandler(warn)
+    try:
+        with open(path, "r", newline=None, errors="replace") as f:
+            header = []
+            in_header = True
+            src = _Lines(f, 1, path)
+            replay = []
+            last_fail = None
+            while True:
+                lines = _Lines(itertools.chain(replay, src), src.lineno + 1 - len(replay), path)
+                reader = _reader(suffix, lines)
+                try:
+                    for msg in reader:
+                        if in_header:
+                            in_header = False
+                            # lines before the first frame are the header
+                            header = _header_of(path, suffix, src.lineno)
+                        for w in warn.records:
+                            on_error(path, f"line {src.lineno}", w)
+                        warn.records.clear()
+                        yield src.lineno, msg
+                    for w in warn.records:
+                        on_error(path, f"line {src.lineno}", w)
+                    warn.records.clear()
+                    return
+                except Exception as e:
+                    if last_fail == src.lineno:
+                        on_error(path, f"line {src.lineno}",
+                                 f"{type(e).__name__}: {e} (cannot resynchronise; rest of file lost)")
+                        return
+                    last_fail = src.lineno
+                    on_error(path, f"line {src.lineno}", f"{type(e).__name__}: {e}")
+                    if in_header:
+                        header = _header_of(path, suffix, src.lineno - 1)
+                    replay = header
+    finally:
+        trc_log.removeHandler(warn)
+
+
+def _header_of(path, suffix, upto):
+    """The header lines of a text dump (before line `upto`) to replay."""
+    if suffix == ".log":
+        return []
+    out = []
+    with open(path, "r", errors="replace") as f:
+        for i, line in enumerate(f, 1):
+            if i >= upto:
+                break
+            s = line.strip()
+            if suffix == ".csv":
+                if i == 1:
+                    out.append(line)
+                break
+            if suffix == ".trc" and s.startswith(";"):
+                out.append(line)
+            elif suffix == ".asc" and (s.lower().startswith(("date", "base", "internal",
+                                                              "no internal", "begin", "//"))):
+                out.append(line)
+    return out
+
+
+LCM_SYNC = b"\xed\xa1\xda\x01"
+
+
+def read_lcm_log(path, on_error=None):
+    """Yield (eventnum, timestamp_us, channel, data) from an LCM event log.
+
+    Unlike lcm.EventLog iteration (which stops at the first bad spot), a
+    corrupt header or truncated event is reported via on_error(path,
+    "byte OFFSET", reason) and reading resumes at the next sync word."""
+    import struct
+    with open(path, "rb") as f:
+        buf = f.read()
+    pos, n = 0, len(buf)
+    while pos < n:
+        if buf[pos:pos + 4] != LCM_SYNC or pos + 28 > n:
+            nxt = buf.find(LCM_SYNC, pos + 1)
+            if on_error:
+                on_error(path, f"byte {pos}", "bad LCM event header"
+                         + (f", skipped {nxt - pos} bytes" if nxt > 0 else ", rest of file lost"))
+            if nxt < 0:
+                return
+            pos = nxt
+            continue
+        eventnum, ts, clen, dlen = struct.unpack(">qqII", buf[pos + 4:pos + 28])
+        end = pos + 28 + clen + dlen
+        if clen > 256 or end > n:
+            nxt = buf.find(LCM_SYNC, pos + 1)
+            if on_error:
+                on_error(path, f"byte {pos}", "truncated or corrupt LCM event"
+                         + (f", skipped {nxt - pos} bytes" if nxt > 0 else ", rest of file lost"))
+            if nxt < 0:
+                return
+            pos = nxt
+            continue
+        chan = buf[pos + 28:pos + 28 + clen].decode("utf-8", "replace")
+        yield eventnum, ts, chan, buf[pos + 28 + clen:end]
+        pos = end
+
+
+class PaddedASCWriter(can.ASCWriter):
+    """python-can 4.6.1's ASCWriter writes the milliseconds of its date
+    lines without zero padding ("20.7" for 20.007 s), so a reader puts
+    every frame up to 0.99 s late.  This writer pads them to 3 digits.
+    (ASC dates are local time and stored to the millisecond: bus times
+    come back within 1 ms, in the same time zone.)"""
+
+    def _format_header_datetime(self, dt):
+        return dt.strftime(self.FORMAT_DATE.format(f"{dt.microsecond // 1000:03d}"))
+
+
+def open_writer(path):
+    """A python-can writer for `path` by suffix (ASC with the padding fix)."""
+    if os.path.splitext(str(path))[1].lower() == ".asc":
+        return PaddedASCWriter(str(path))
+    return can.Logger(str(path))
