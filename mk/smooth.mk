@@ -1,0 +1,64 @@
+# aidnav-smooth: post-mission smoothing of recorded LCM logs (issue 3).
+# tools/lcmlog.[ch] (streaming resynchronising log reader), tools/smooth_*.c,
+# tools/aidnav_smooth.c; tests in tests/python/test_smooth*.py and
+# tests/c/test_lcmlog.c; fixtures in fixtures/mission-small/.
+
+SMOOTH_DIR     := $(BUILD)/smooth
+# Headers and static liblcm of the pinned lcm wheel (for lcm_eventlog_write_event).
+LCM_WHEEL      := $(firstword $(wildcard $(VENV)/lib/python3*/site-packages))
+LCM_WHEEL_INC  := $(LCM_WHEEL)/include
+LCM_WHEEL_LIB  := $(LCM_WHEEL)/lib/liblcm.a
+LCM_WHEEL_LDLIBS := $(LCM_WHEEL_LIB) -l:libglib-2.0.so.0 -lpthread
+
+SMOOTH_CFLAGS  := $(TOOL_CFLAGS) -Wno-format-truncation -D_GNU_SOURCE -Itools -I$(LCMGEN_C) -I$(LCM_WHEEL_INC)
+# lcm-gen's C output warns under strict flags: its own relaxed flags.
+LCMGEN_CFLAGS  := -std=gnu11 -O2 -g -w -I$(LCMGEN_C) -I$(LCM_WHEEL_INC)
+
+SMOOTH_LCMGEN_OBJS := $(patsubst %,$(SMOOTH_DIR)/lcmgen/aidnav_%.o,attitude_t depth_t dvl_t heading_t nav_t position_fix_t)
+SMOOTH_OBJS := $(patsubst %,$(SMOOTH_DIR)/%.o,lcmlog smooth_config smooth_decode smooth_merge smooth_export aidnav_smooth)
+SMOOTH_HDRS := tools/lcmlog.h tools/smooth.h tools/smooth_decode.h $(wildcard lib/*.h)
+
+$(SMOOTH_DIR)/lcmgen/%.o: $(LCMGEN_STAMP)
+	@mkdir -p $(@D)
+	$(CC) $(LCMGEN_CFLAGS) -c $(LCMGEN_C)/$*.c -o $@
+
+$(SMOOTH_DIR)/%.o: tools/%.c $(SMOOTH_HDRS) $(LCMGEN_STAMP)
+	@mkdir -p $(@D)
+	$(CC) $(SMOOTH_CFLAGS) -c $< -o $@
+
+$(BUILD)/bin/aidnav-smooth: $(SMOOTH_OBJS) $(SMOOTH_LCMGEN_OBJS) $(BUILD)/libaidnav.a
+	@mkdir -p $(@D)
+	$(CC) -o $@ $(SMOOTH_OBJS) $(SMOOTH_LCMGEN_OBJS) $(BUILD)/libaidnav.a $(LCM_WHEEL_LDLIBS) -linih -lm
+
+BINS += $(BUILD)/bin/aidnav-smooth
+
+# C unit test of the reader (cmocka), with the sanitizers.
+$(BUILD)/tests/test_lcmlog: tests/c/test_lcmlog.c tools/lcmlog.c tools/lcmlog.h
+	@mkdir -p $(@D)
+	$(CC) $(TEST_CFLAGS) $(SAN_FLAGS) -D_GNU_SOURCE -Itools tests/c/test_lcmlog.c tools/lcmlog.c -o $@ -lcmocka
+
+.PHONY: test-lcmlog test-smooth bench-smooth
+test-lcmlog: $(BUILD)/tests/test_lcmlog
+	@tests/run_suite.sh test-lcmlog $(BUILD)/tests/test_lcmlog
+
+# The Python suite uses aidnav-sim for the fixture check and the bench mission;
+# every other input is written by the tests themselves.
+test-smooth: $(BUILD)/bin/aidnav-smooth $(LCMGEN_STAMP)
+	@mkdir -p $(RESULTS)
+	PYTHONPATH="$(CURDIR)/$(LCMGEN_PY):$(CURDIR)/tools:$(CURDIR)/tests/python" \
+	AIDNAV_BIN="$(CURDIR)/$(BUILD)/bin" \
+	$(PY) -m pytest -q tests/python/test_smooth*.py --junitxml=$(RESULTS)/test-smooth.xml
+
+TEST_SUITES += test-lcmlog test-smooth
+
+# Benchmark: a 6-hour simulated mission (aidnav-sim, not committed), then
+# end-to-end aidnav-smooth; build/bench/smooth.json.
+bench-smooth: $(BUILD)/bin/aidnav-smooth $(BUILD)/bin/aidnav-sim
+	@mkdir -p $(BUILD)/bench
+	PYTHONPATH="$(CURDIR)/$(LCMGEN_PY):$(CURDIR)/tools" \
+	$(PY) tests/python/bench_smooth.py --bin $(BUILD)/bin --work $(BUILD)/bench/smooth-work \
+	    --out $(BUILD)/bench/smooth.json
+
+BENCHES += bench-smooth
+HELP_LINES += "make~test-smooth~~~~~aidnav-smooth~tests~(round~trip,~corruption,~merge,~exports,~golden)"
+HELP_LINES += "make~bench-smooth~~~~6-hour~mission~through~aidnav-smooth:~build/bench/smooth.json"

@@ -1,0 +1,151 @@
+/*
+ * smooth.h — the parts of aidnav-smooth (tools/aidnav_smooth.c): its
+ * configuration (smooth_config.c, INI via inih), the merge of any number of
+ * LCM logs into one time-ordered sample stream (smooth_merge.c) and the
+ * exports of the smoothed navigation (smooth_export.c).
+ *
+ * Memory: every object here has a fixed size set at creation (one reader
+ * buffer per log, a reorder heap of SMOOTH_HEAP_CAP samples); nothing grows
+ * with the length of the mission.
+ */
+#ifndef AIDNAV_SMOOTH_H
+#define AIDNAV_SMOOTH_H
+
+#include <stdint.h>
+#include <stdio.h>
+#include "aidnav.h"
+#include "lcmlog.h"
+#include "smooth_decode.h"
+
+/* ---- configuration ------------------------------------------------------ */
+
+typedef struct {
+    aidnav_config_t nav;           /* every parameter of the navigator */
+    double reorder_window;         /* s: how late a sample may arrive in its log */
+    double rate_hz;                /* output grid; 0: every filter epoch */
+    double depth_sigma;            /* m: depth 1-sigma written to smrmsg */
+    int leap_seconds;              /* GPS - UTC, s (18 since 2017-01-01) */
+} smooth_config_t;
+
+void smooth_config_default(smooth_config_t *c);
+/* Read an INI file over *c.  0, or -1 with a one-line "file: line N: reason". */
+int smooth_config_load(smooth_config_t *c, const char *path, char *err, size_t errlen);
+/* Write *c as a valid, commented config file. */
+void smooth_config_print(const smooth_config_t *c, FILE *f);
+/* FNV-1a hash of the printed configuration (the storage file's config hash). */
+uint64_t smooth_config_hash(const smooth_config_t *c);
+
+/* ---- merge -------------------------------------------------------------- */
+
+extern const char *const smooth_kind_channel[SK_N];
+
+typedef struct {
+    int64_t utime;                 /* us, time of validity incl. the log's offset */
+    uint64_t seq;                  /* arrival order (ties) */
+    uint64_t offset;               /* byte offset of the event in its log */
+    uint16_t log;                  /* index of the log */
+    uint8_t kind;                  /* SK_* */
+    union {
+        aidnav_attitude_t att;
+        aidnav_depth_t depth;
+        aidnav_dvl_t dvl;
+        aidnav_heading_t heading;
+        aidnav_fix_t fix;
+    } u;
+} smooth_sample_t;
+
+#define SMOOTH_HEAP_CAP 131072u    /* samples held for reordering (about 11 MB) */
+#define SMOOTH_MAX_LOGS 64
+#define SMOOTH_MAX_CHANNELS 64     /* distinct channel names counted by name */
+
+typedef struct {
+    char name[LCMLOG_CHANNEL_MAX + 1];
+    uint64_t count;
+} smooth_chan_count_t;
+
+typedef struct {
+    int nlogs;
+    lcmlog_t *log[SMOOTH_MAX_LOGS];
+    const char *path[SMOOTH_MAX_LOGS];
+    int64_t offset_us[SMOOTH_MAX_LOGS];
+    int64_t frontier[SMOOTH_MAX_LOGS];     /* largest utime read from each log */
+    int done[SMOOTH_MAX_LOGS];
+    int64_t last_utime[SMOOTH_MAX_LOGS][SK_N];
+    uint64_t total_bytes;
+    int64_t window_us;
+    smooth_sample_t *heap;
+    uint32_t heap_n;
+    uint64_t seq;
+    int64_t last_out;                      /* utime of the last sample handed out */
+    int have_out;
+    int quiet_errors;                      /* do not print per-event messages */
+    /* counters */
+    uint64_t used[SK_N];                   /* samples handed out per kind */
+    uint64_t out_of_order[SK_N];           /* utime below its channel's previous */
+    uint64_t late[SK_N];                   /* later than the window: dropped */
+    uint64_t wrong_type[SK_N];             /* fingerprint of another type */
+    uint64_t bad_length[SK_N];             /* right type, corrupt length */
+    uint64_t heap_full;                    /* forced out by a full buffer */
+    uint64_t unknown_events;               /* channels outside the contract */
+    uint64_t ignored_events;               /* contract channels that are not inputs */
+    uint64_t large_events;                 /* data too large to load */
+    uint64_t corrupt_spans, corrupt_bytes; /* bad spans in all logs */
+    int nchan;
+    smooth_chan_count_t chan[SMOOTH_MAX_CHANNELS];
+    uint64_t chan_other;                   /* events of channels beyond the table */
+    int wrong_type_reported[SMOOTH_MAX_LOGS][SK_N];
+    char err[1400];
+} smooth_merge_t;
+
+/* Open every log; 0, or -1 with m->err (the first log that cannot open). */
+int smooth_merge_open(smooth_merge_t *m, int nlogs, const char *const *paths,
+                      const int64_t *offset_us, double window_s);
+/* Next sample in time order: 1; none left: 0; read error: -1 (m->err). */
+int smooth_merge_next(smooth_merge_t *m, smooth_sample_t *s);
+/* Share of the input bytes consumed, 0..1. */
+double smooth_merge_progress(const smooth_merge_t *m);
+void smooth_merge_close(smooth_merge_t *m);
+
+/* ---- exports ------------------------------------------------------------ */
+
+/* One output epoch (smoothed, or resampled from smoothed). */
+typedef struct {
+    int64_t utime;                 /* us, UTC */
+    double latitude, longitude;    /* rad */
+    double depth;                  /* m, positive down */
+    double north, east;            /* m from the origin */
+    double heading;                /* rad, true, [0, 2pi) */
+    double roll, pitch;            /* rad, MRU (held) */
+    double velocity[3];            /* m/s NED: DVL dead reckoning, depth rate */
+    double rate[3];                /* rad/s, body, MRU (held) */
+    double sigma_north, sigma_east, sigma_heading;    /* m, m, rad */
+    double compass_error;          /* rad */
+    double gyro_error;             /* rad/s */
+    double fix_error_north, fix_error_east;           /* m */
+    uint32_t flags;                /* AIDNAV_F_* */
+} smooth_epoch_t;
+
+typedef struct {
+    const char *csv, *sbet, *fnv, *geojson;  /* NULL: not wanted */
+    FILE *fcsv, *fsbet, *fsmr, *ffnv, *fgeo;
+    char tmp[5][1100];             /* partial names, renamed on success */
+    char final_[5][1100];
+    int nfiles;
+    uint64_t count;
+    int gps_week;                  /* of the first epoch */
+    int64_t week_start_us;         /* UTC utime at which gps_week starts */
+    double sigma_velocity, sigma_roll_pitch, sigma_depth;
+    int leap_seconds;
+    char err[1200];
+} smooth_export_t;
+
+/* smrmsg file name for an SBET path: "X.sbet" -> "X.smrmsg", else path + ".smrmsg". */
+void smooth_smrmsg_path(const char *sbet, char *out, size_t n);
+int smooth_export_open(smooth_export_t *x, const smooth_config_t *c);
+int smooth_export_epoch(smooth_export_t *x, const smooth_epoch_t *e);
+/* Finish (footers, sidecar) and rename every file into place. 0 or -1. */
+int smooth_export_close(smooth_export_t *x);
+/* Remove every partial file (after a failure). */
+void smooth_export_abort(smooth_export_t *x);
+
+#endif /* AIDNAV_SMOOTH_H */

@@ -1,0 +1,40 @@
+/*
+ * smooth_decode.h — the one translation unit that includes the lcm-gen C
+ * headers of the input types.
+ *
+ * Why separate: lcm-gen names package aidnav's struct attitude_t
+ * "aidnav_attitude_t", which is also the name of the core's sample struct
+ * (lib/aidnav.h); the two cannot meet in one translation unit.  This unit
+ * decodes into neutral plain values, smooth_merge.c builds the core's
+ * samples from them.
+ */
+#ifndef AIDNAV_SMOOTH_DECODE_H
+#define AIDNAV_SMOOTH_DECODE_H
+
+#include <stdint.h>
+
+/* Kinds, in tie-break order (see smooth_merge.c). */
+enum { SK_ATTITUDE = 0, SK_DEPTH, SK_DVL, SK_HEADING, SK_FIX, SK_N };
+
+typedef struct {
+    int64_t utime;                 /* us, as in the message */
+    double v[6];                   /* the fields in .lcm order, as decoded:
+                                      attitude: roll, pitch, rate x, y, z (rad, rad/s)
+                                      depth:    depth (m)
+                                      dvl:      velocity x, y, z (m/s)
+                                      heading:  heading (rad, magnetic)
+                                      fix:      lat (deg), lon (deg), depth, slant,
+                                                sigma north, sigma east (m) */
+    int flag;                      /* dvl: bottom_lock */
+} smooth_raw_t;
+
+/* lcm-gen fingerprint (the first 8 bytes of every message) of a kind. */
+int64_t smooth_kind_hash(int kind);
+/* Encoded size in bytes (every input type is fixed-size). */
+int smooth_kind_size(int kind);
+/* LCM type name, e.g. "aidnav.dvl_t". */
+const char *smooth_kind_type(int kind);
+/* Decode (fingerprint checked by lcm-gen): bytes consumed, or < 0. */
+int smooth_decode(int kind, const void *data, int len, smooth_raw_t *out);
+
+#endif /* AIDNAV_SMOOTH_DECODE_H */

@@ -1,0 +1,317 @@
+/*
+ * smooth_merge.c — merge any number of LCM logs into one stream of samples
+ * in time-of-validity order, with a bounded reorder buffer.
+ *
+ * Why a reorder buffer: a log is written in order of *reception*, but the
+ * navigator needs samples in order of *validity* (utime).  Position fixes
+ * reach the vessel's log seconds after their acoustic reply, and a channel's
+ * utimes may step back.  Samples wait in a min-heap keyed by (utime, kind,
+ * arrival) until no log can still deliver an earlier one: a sample leaves
+ * when its utime <= min over the unfinished logs of (newest utime read from
+ * that log) - window.  The log read next is always the unfinished one whose
+ * newest utime is smallest, so the logs advance together and the heap holds
+ * about window x total sample rate entries (30 s x 67 Hz = 2000), never more
+ * than SMOOTH_HEAP_CAP.  A sample later than that (utime below one already
+ * handed out) is dropped and counted: the navigator cannot go back in time.
+ *
+ * Ties: at equal utime the order is attitude, depth, DVL, heading, fix
+ * (held values first, then the samples that make a filter step), then
+ * arrival — so the result does not depend on how the sensors are split over
+ * logs (tested bit for bit).
+ *
+ * Decoding: a message on a contract input channel must carry its type's
+ * fingerprint (the first 8 bytes, lcm-gen's hash); another fingerprint is
+ * refused and counted as "another message type" (a log written with other
+ * .lcm definitions must not be misread); the right fingerprint with a data
+ * length that does not fit the fixed-size type is a corrupt length field:
+ * the reader resynchronises inside it (lcmlog_reject).
+ */
+#include "smooth.h"
+
+#include <inttypes.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "smooth_decode.h"
+
+#define DEG (M_PI / 180.0)
+
+const char *const smooth_kind_channel[SK_N] = {"ATTITUDE", "DEPTH", "DVL", "HEADING",
+                                               "POSITION_FIX"};
+static const char *const output_channels[] = {"NAV_TRUTH", "NAV_DEADRECKON", "NAV_FILTERED",
+                                              "NAV_SMOOTHED"};
+
+static int64_t be64(const uint8_t *p)
+{
+    uint64_t v = 0;
+    for (int i = 0; i < 8; i++) v = (v << 8) | p[i];
+    return (int64_t)v;
+}
+
+static void on_bad(void *ctx, const char *path, uint64_t off, uint64_t len, const char *why)
+{
+    smooth_merge_t *m = ctx;
+    m->corrupt_spans++;
+    m->corrupt_bytes += len;
+    if (!m->quiet_errors)
+        fprintf(stderr, "%s: byte %" PRIu64 ": %s; skipped %" PRIu64 " bytes\n", path, off,
+                why, len);
+}
+
+/* ---- heap of samples, ordered by (utime, kind, seq) ---- */
+
+static int before(const smooth_sample_t *a, const smooth_sample_t *b)
+{
+    if (a->utime != b->utime) return a->utime < b->utime;
+    if (a->kind != b->kind) return a->kind < b->kind;
+    return a->seq < b->seq;
+}
+
+static void heap_push(smooth_merge_t *m, const smooth_sample_t *s)
+{
+    uint32_t i = m->heap_n++;
+    while (i > 0) {
+        uint32_t p = (i - 1) / 2;
+        if (!before(s, &m->heap[p])) break;
+        m->heap[i] = m->heap[p];
+        i = p;
+    }
+    m->heap[i] = *s;
+}
+
+static void heap_pop(smooth_merge_t *m, smooth_sample_t *out)
+{
+    *out = m->heap[0];
+    smooth_sample_t last = m->heap[--m->heap_n];
+    uint32_t i = 0, n = m->heap_n;
+    for (;;) {
+        uint32_t c = 2 * i + 1;
+        if (c >= n) break;
+        if (c + 1 < n && before(&m->heap[c + 1], &m->heap[c])) c++;
+        if (!before(&m->heap[c], &last)) break;
+        m->heap[i] = m->heap[c];
+        i = c;
+    }
+    if (n > 0) m->heap[i] = last;
+}
+
+int smooth_merge_open(smooth_merge_t *m, int nlogs, const char *const *paths,
+                      const int64_t *offset_us, double window_s)
+{
+    memset(m, 0, sizeof *m);
+    if (nlogs < 1 || nlogs > SMOOTH_MAX_LOGS) {
+        snprintf(m->err, sizeof m->err, "between 1 and %d logs, not %d", SMOOTH_MAX_LOGS, nlogs);
+        return -1;
+    }
+    m->heap = malloc(sizeof(smooth_sample_t) * SMOOTH_HEAP_CAP);
+    if (!m->heap) {
+        snprintf(m->err, sizeof m->err, "out of memory for the reorder buffer");
+        return -1;
+    }
+    m->window_us = (int64_t)llround(window_s * 1e6);
+    for (int i = 0; i < nlogs; i++) {
+        m->log[i] = malloc(sizeof(lcmlog_t));
+        if (!m->log[i]) {
+            snprintf(m->err, sizeof m->err, "out of memory for log %s", paths[i]);
+            return -1;
+        }
+        m->nlogs = i + 1;
+        if (lcmlog_open(m->log[i], paths[i], on_bad, m) != 0) {
+            snprintf(m->err, sizeof m->err, "%s", m->log[i]->err);
+            return -1;
+        }
+        if (m->log[i]->size == 0) {
+            snprintf(m->err, sizeof m->err, "%s: empty file (0 bytes), not an LCM log", paths[i]);
+            return -1;
+        }
+        m->path[i] = paths[i];
+        m->offset_us[i] = offset_us ? offset_us[i] : 0;
+        m->frontier[i] = INT64_MIN;
+        for (int k = 0; k < SK_N; k++) m->last_utime[i][k] = INT64_MIN;
+        if (m->log[i]->size != UINT64_MAX) m->total_bytes += m->log[i]->size;
+    }
+    return 0;
+}
+
+static void count_channel(smooth_merge_t *m, const char *name)
+{
+    for (int i = 0; i < m->nchan; i++)
+        if (strcmp(m->chan[i].name, name) == 0) {
+            m->chan[i].count++;
+            return;
+        }
+    if (m->nchan < SMOOTH_MAX_CHANNELS) {
+        snprintf(m->chan[m->nchan].name, sizeof m->chan[0].name, "%s", name);
+        m->chan[m->nchan++].count = 1;
+    } else {
+        m->chan_other++;
+    }
+}
+
+/* Decode one event into *s: 1 sample, 0 nothing (ignored, refused, counted). */
+static int decode_event(smooth_merge_t *m, int li, const lcmlog_event_t *ev, smooth_sample_t *s)
+{
+    int k;
+    for (k = 0; k < SK_N; k++)
+        if (strcmp(ev->channel, smooth_kind_channel[k]) == 0) break;
+    if (k == SK_N) {
+        size_t j;
+        for (j = 0; j < sizeof output_channels / sizeof output_channels[0]; j++)
+            if (strcmp(ev->channel, output_channels[j]) == 0) break;
+        count_channel(m, ev->channel);
+        if (j < sizeof output_channels / sizeof output_channels[0]) m->ignored_events++;
+        else m->unknown_events++;
+        if (!ev->data) m->large_events++;
+        return 0;
+    }
+    int need = smooth_kind_size(k);
+    int64_t want = smooth_kind_hash(k);
+    if (!ev->data || ev->data_len < 8 || be64(ev->data) != want) {
+        m->wrong_type[k]++;
+        if (!m->wrong_type_reported[li][k] && !m->quiet_errors) {
+            char got[40] = "none (shorter than 8 bytes)";
+            if (ev->data && ev->data_len >= 8)
+                snprintf(got, sizeof got, "0x%016" PRIx64, (uint64_t)be64(ev->data));
+            fprintf(stderr, "%s: byte %" PRIu64 ": event %" PRId64 " on %s has fingerprint %s,"
+                    " not %s's 0x%016" PRIx64 ": written with another message type; refused"
+                    " (further ones on this channel are only counted)\n",
+                    m->path[li], ev->offset, ev->eventnum, ev->channel, got, smooth_kind_type(k),
+                    (uint64_t)want);
+        }
+        m->wrong_type_reported[li][k] = 1;
+        return 0;
+    }
+    if ((int)ev->data_len != need) {
+        char why[200];
+        snprintf(why, sizeof why, "corrupt data length %u on %s (%s is %d bytes)",
+                 ev->data_len, ev->channel, smooth_kind_type(k), need);
+        m->bad_length[k]++;
+        lcmlog_reject(m->log[li], why);
+        return 0;
+    }
+    count_channel(m, ev->channel);
+    smooth_raw_t raw;
+    memset(s, 0, sizeof *s);
+    int r = smooth_decode(k, ev->data, (int)ev->data_len, &raw);
+    if (r != (int)ev->data_len) {     /* cannot happen after the checks above */
+        m->bad_length[k]++;
+        return 0;
+    }
+    s->utime = raw.utime;
+    switch (k) {
+    case SK_ATTITUDE:
+        s->u.att.roll = raw.v[0];
+        s->u.att.pitch = raw.v[1];
+        for (int i = 0; i < 3; i++) s->u.att.rate[i] = raw.v[2 + i];
+        break;
+    case SK_DEPTH: s->u.depth.depth = raw.v[0]; break;
+    case SK_DVL:
+        for (int i = 0; i < 3; i++) s->u.dvl.velocity[i] = raw.v[i];
+        s->u.dvl.bottom_lock = raw.flag;
+        break;
+    case SK_HEADING: s->u.heading.heading = raw.v[0]; break;
+    default:
+        s->u.fix.latitude = raw.v[0] * DEG;
+        s->u.fix.longitude = raw.v[1] * DEG;
+        s->u.fix.depth = raw.v[2];
+        s->u.fix.slant_range = raw.v[3];
+        s->u.fix.sigma_north = raw.v[4];
+        s->u.fix.sigma_east = raw.v[5];
+        break;
+    }
+    s->utime += m->offset_us[li];
+    s->kind = (uint8_t)k;
+    s->log = (uint16_t)li;
+    s->offset = ev->offset;
+    s->seq = m->seq++;
+    switch (k) {
+    case SK_ATTITUDE: s->u.att.utime = s->utime; break;
+    case SK_DEPTH: s->u.depth.utime = s->utime; break;
+    case SK_DVL: s->u.dvl.utime = s->utime; break;
+    case SK_HEADING: s->u.heading.utime = s->utime; break;
+    default: s->u.fix.utime = s->utime; break;
+    }
+    return 1;
+}
+
+/* Hand out the heap's minimum, or drop it when it is later than allowed. */
+static int emit(smooth_merge_t *m, smooth_sample_t *s)
+{
+    heap_pop(m, s);
+    m->have_out = 1;
+    m->last_out = s->utime;
+    m->used[s->kind]++;
+    return 1;
+}
+
+int smooth_merge_next(smooth_merge_t *m, smooth_sample_t *out)
+{
+    for (;;) {
+        /* the unfinished log with the oldest frontier */
+        int li = -1;
+        int64_t low = INT64_MAX;
+        for (int i = 0; i < m->nlogs; i++)
+            if (!m->done[i] && (li < 0 || m->frontier[i] < low)) {
+                li = i;
+                low = m->frontier[i];
+            }
+        if (m->heap_n > 0) {
+            if (li < 0) return emit(m, out);
+            /* low - window without overflow */
+            if (low > INT64_MIN + m->window_us && m->heap[0].utime <= low - m->window_us)
+                return emit(m, out);
+            if (m->heap_n >= SMOOTH_HEAP_CAP) {
+                m->heap_full++;
+                return emit(m, out);
+            }
+        } else if (li < 0) {
+            return 0;
+        }
+        lcmlog_event_t ev;
+        int r = lcmlog_next(m->log[li], &ev);
+        if (r < 0) {
+            snprintf(m->err, sizeof m->err, "%s", m->log[li]->err);
+            return -1;
+        }
+        if (r == 0) {
+            m->done[li] = 1;
+            continue;
+        }
+        smooth_sample_t s;
+        if (!decode_event(m, li, &ev, &s)) continue;
+        if (s.utime < m->last_utime[li][s.kind]) m->out_of_order[s.kind]++;
+        else m->last_utime[li][s.kind] = s.utime;
+        if (s.utime > m->frontier[li]) m->frontier[li] = s.utime;
+        if (m->have_out && s.utime < m->last_out) {
+            m->late[s.kind]++;
+            if (!m->quiet_errors && m->late[s.kind] <= 3)
+                fprintf(stderr, "%s: byte %" PRIu64 ": %s sample at utime %" PRId64
+                        " arrived more than the reorder window (%.1f s) late; dropped%s\n",
+                        m->path[li], ev.offset, smooth_kind_channel[s.kind], s.utime,
+                        (double)m->window_us * 1e-6,
+                        m->late[s.kind] == 3 ? " (further ones only counted)" : "");
+            continue;
+        }
+        heap_push(m, &s);
+    }
+}
+
+double smooth_merge_progress(const smooth_merge_t *m)
+{
+    if (m->total_bytes == 0) return 0.0;
+    uint64_t done = 0;
+    for (int i = 0; i < m->nlogs; i++) done += lcmlog_tell(m->log[i]);
+    return (double)done / (double)m->total_bytes;
+}
+
+void smooth_merge_close(smooth_merge_t *m)
+{
+    for (int i = 0; i < m->nlogs; i++) {
+        if (m->log[i]) lcmlog_close(m->log[i]);
+        free(m->log[i]);
+        m->log[i] = NULL;
+    }
+    free(m->heap);
+    m->heap = NULL;
+}
