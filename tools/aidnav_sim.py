@@ -1,0 +1,227 @@
+#!/usr/bin/env python3
+"""aidnav-sim: simulated AUV survey mission as LCM event logs, with the truth.
+
+Writes a vehicle log (ATTITUDE, HEADING, DVL, DEPTH, NAV_TRUTH) and the
+position fixes (POSITION_FIX, DGPS + HiPAP) either into the same log or, with
+--vessel-log, into a separate one as on a real survey.  The sensor error
+models are the simulator's own code (tools/aidnav_simcore.py), with defaults
+equal to the filter's defaults (docs/MODEL.md §9): it is the filter's test.
+See docs/SIM.md.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import math
+import os
+import sys
+import time
+
+import aidnav_simcore as core
+
+EPILOG_HEAD = """\
+scenarios (--list):
+{scenarios}
+
+channels and rates: ATTITUDE 50 Hz, HEADING 10 Hz (magnetic), DVL 5 Hz,
+DEPTH 1 Hz, POSITION_FIX 1 Hz (logged 2-4 s after its utime), NAV_TRUTH 10 Hz
+(nav_t kind 3, with the true colored compass, gyro and fix errors).
+
+error model and motion (--set KEY=VALUE; defaults = docs/MODEL.md §9):
+{model}
+
+exit status: 0 success, 2 bad usage, 1 the output could not be written.
+"""
+
+
+def _pair(text: str, what: str):
+    try:
+        a, b = (float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what}: expected two numbers A,B, got {text!r}")
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise argparse.ArgumentTypeError(f"{what}: not finite: {text!r}")
+    return a, b
+
+
+def _window(text: str):
+    s, d = _pair(text, "START,DURATION")
+    if s < 0 or d <= 0:
+        raise argparse.ArgumentTypeError(f"START,DURATION: need START >= 0 and DURATION > 0, got {text!r}")
+    return s, d
+
+
+def _step(text: str):
+    return _pair(text, "TIME,DEG")
+
+
+def _min_max(text: str):
+    a, b = _pair(text, "MIN,MAX")
+    if not (0 <= a <= b):
+        raise argparse.ArgumentTypeError(f"MIN,MAX: need 0 <= MIN <= MAX, got {text!r}")
+    return a, b
+
+
+def _fraction(text: str):
+    try:
+        f = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}")
+    if not 0.0 <= f <= 1.0:
+        raise argparse.ArgumentTypeError(f"fraction must be in [0, 1], got {text!r}")
+    return f
+
+
+def _positive(text: str):
+    try:
+        f = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}")
+    if not (math.isfinite(f) and f > 0):
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text!r}")
+    return f
+
+
+def _start(text: str):
+    try:
+        d = _dt.datetime.fromisoformat(text.replace("Z", "+00:00"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an ISO 8601 time: {text!r}")
+    if d.tzinfo is None:
+        d = d.replace(tzinfo=_dt.timezone.utc)
+    return int(round(d.timestamp() * 1e6))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    defaults = core.ErrorModel()
+    model_lines = "\n".join(f"  {k:22s} {getattr(defaults, k)}" for k in core.ErrorModel.keys())
+    scen_lines = "\n".join(f"  {k:9s} {v[1]}" for k, v in core.SCENARIOS.items())
+    p = argparse.ArgumentParser(
+        prog="aidnav-sim",
+        description="Simulate an AUV mission (truth + MRU, compass, DVL, depth and "
+                    "DGPS+HiPAP fixes) as LCM event logs.",
+        epilog=EPILOG_HEAD.format(scenarios=scen_lines, model=model_lines),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scenario", metavar="NAME", help="scenario to run (see --list)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0); same seed, same log")
+    p.add_argument("-o", "--output", metavar="OUT.lcmlog", help="the vehicle log to write")
+    p.add_argument("--vessel-log", metavar="F",
+                   help="write POSITION_FIX to this separate log instead of OUT")
+    p.add_argument("--duration", type=_positive, metavar="S",
+                   help="mission length in seconds (default: the scenario's)")
+    p.add_argument("--list", action="store_true", help="list the scenarios and exit")
+    p.add_argument("--start", type=_start, metavar="ISO8601",
+                   default=_start("2026-06-01T08:00:00Z"),
+                   help="UTC time of the mission start (default 2026-06-01T08:00:00Z)")
+    p.add_argument("--latitude", type=float, default=59.25, metavar="DEG",
+                   help="start latitude, WGS-84 (default 59.25, Boknafjorden)")
+    p.add_argument("--longitude", type=float, default=5.60, metavar="DEG",
+                   help="start longitude (default 5.60)")
+    p.add_argument("--declination", type=float, default=0.0, metavar="DEG",
+                   help="magnetic declination, east positive: true = magnetic + declination (default 0)")
+    p.add_argument("--geodesy", choices=("plane", "ellipsoid"), default="plane",
+                   help="plane: truth lat/lon in the filter's local frame (docs/MODEL.md §8, "
+                        "default); ellipsoid: integrated with the radii at the current latitude")
+    p.add_argument("--gross-outliers", type=_fraction, metavar="FRACTION",
+                   help="this fraction of the fixes gets a gross error (size: --outlier-size)")
+    p.add_argument("--outlier-size", type=_min_max, metavar="MIN,MAX",
+                   help="gross outlier size in metres, uniform (default 20,50)")
+    p.add_argument("--fix-dropout", type=_window, action="append", default=[],
+                   metavar="START,DURATION", help="no fixes in [START, START+DURATION) s (repeatable)")
+    p.add_argument("--dvl-loss", type=_window, action="append", default=[],
+                   metavar="START,DURATION",
+                   help="DVL without bottom lock (garbage velocity) in that window (repeatable)")
+    p.add_argument("--compass-step", type=_step, action="append", default=[], metavar="TIME,DEG",
+                   help="compass bias step of DEG from TIME s on (repeatable)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="change an error-model or motion parameter (list below)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    return p
+
+
+def parse(argv):
+    p = build_parser()
+    args = p.parse_args(argv)
+    if args.list:
+        return p, args, None
+    if not args.scenario:
+        p.error("--scenario NAME is required (see --list)")
+    if args.scenario not in core.SCENARIOS:
+        p.error(f"unknown scenario {args.scenario!r} (known: {', '.join(core.SCENARIOS)})")
+    if not args.output:
+        p.error("-o OUT.lcmlog is required")
+    if args.vessel_log and os.path.abspath(args.vessel_log) == os.path.abspath(args.output):
+        p.error("--vessel-log must differ from -o")
+    if not (-85.0 <= args.latitude <= 85.0):
+        p.error(f"--latitude must be within +-85 deg, got {args.latitude}")
+    if not (-180.0 <= args.longitude <= 180.0):
+        p.error(f"--longitude must be within +-180 deg, got {args.longitude}")
+    model = core.ErrorModel()
+    for kv in args.set:
+        key, sep, val = kv.partition("=")
+        if not sep or key not in core.ErrorModel.keys():
+            p.error(f"--set {kv!r}: unknown key (known: {', '.join(core.ErrorModel.keys())})")
+        try:
+            v = float(val)
+        except ValueError:
+            p.error(f"--set {kv!r}: not a number")
+        if not math.isfinite(v) or v < 0:
+            p.error(f"--set {kv!r}: must be finite and >= 0")
+        setattr(model, key, v)
+    if args.outlier_size:
+        model.outlier_min_m, model.outlier_max_m = args.outlier_size
+    for k in ("fix_tau_s", "compass_tau_s", "gyro_tau_s", "turn_rate_deg_s"):
+        if getattr(model, k) <= 0:
+            p.error(f"--set {k}: must be > 0")
+    if model.fix_delay_min_s > model.fix_delay_max_s:
+        p.error("--set fix_delay_min_s must not exceed fix_delay_max_s")
+    if model.vessel_range_min_m > model.vessel_range_max_m:
+        p.error("--set vessel_range_min_m must not exceed vessel_range_max_m")
+    return p, args, model
+
+
+def main(argv=None) -> int:
+    p, args, model = parse(sys.argv[1:] if argv is None else argv)
+    if args.list:
+        for k, v in core.SCENARIOS.items():
+            print(f"{k:9s} {v[1]}")
+        return 0
+    show = sys.stderr.isatty() and not args.quiet
+    t_start = time.monotonic()
+
+    def progress(msg):
+        if show:
+            sys.stderr.write(f"\raidnav-sim: {msg:60s}")
+            sys.stderr.flush()
+
+    plan = core.make_plan(args.scenario, model, args.duration)
+    plan.fix_dropouts += args.fix_dropout
+    plan.dvl_losses += args.dvl_loss
+    plan.compass_steps += [(t, math.radians(d)) for t, d in args.compass_step]
+    if args.gross_outliers is not None:
+        plan.outlier_fraction = args.gross_outliers
+    for path in [args.output] + ([args.vessel_log] if args.vessel_log else []):
+        d = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(d):
+            print(f"aidnav-sim: {path}: directory {d} does not exist", file=sys.stderr)
+            return 1
+    res = core.simulate(plan, model, seed=args.seed, start_us=args.start,
+                        lat0_deg=args.latitude, lon0_deg=args.longitude,
+                        declination_deg=args.declination, geodesy=args.geodesy,
+                        progress=progress)
+    try:
+        counts = core.write_logs(res, args.output, args.vessel_log, progress=progress)
+    except (OSError, IOError) as e:
+        if show:
+            sys.stderr.write("\n")
+        print(f"aidnav-sim: cannot write the log: {e}", file=sys.stderr)
+        return 1
+    if show:
+        total = sum(counts.values())
+        sys.stderr.write(f"\raidnav-sim: {args.scenario}, {plan.duration_s:.0f} s, {total} events, "
+                         f"{time.monotonic() - t_start:.1f} s{' ' * 20}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
