@@ -96,6 +96,7 @@ void aidnav_config_default(aidnav_config_t *cfg)
     cfg->dvl_timeout = 2.0;
     cfg->fix_timeout = 10.0;
     cfg->attitude_timeout = 1.0;
+    cfg->second_order = 1;
 }
 
 aidnav_status_t aidnav_config_check(const aidnav_config_t *c)
@@ -153,7 +154,7 @@ uint64_t aidnav_config_hash(const aidnav_config_t *c)
         c->gate_probability, c->max_step, c->dvl_timeout, c->fix_timeout,
         c->attitude_timeout, c->origin_latitude, c->origin_longitude};
     const uint32_t v = AIDNAV_RECORD_VERSION;
-    const int32_t i[] = {c->gate_reset, c->use_origin};
+    const int32_t i[] = {c->gate_reset, c->use_origin, c->second_order};
     size_t k;
     h = fnv_bytes(h, &v, sizeof v);
     for (k = 0; k < sizeof d / sizeof d[0]; k++) h = fnv_double(h, d[k]);
@@ -299,6 +300,8 @@ static void integrate(aidnav_t *nav, int64_t t)
     }
 }
 
+enum { S_ATT = 0, S_HEAD, S_DVL, S_DEPTH, S_FIX };
+
 /* ---- steps (§5) --------------------------------------------------------- */
 
 /*
@@ -333,12 +336,26 @@ static void step_commit(aidnav_t *nav, int64_t t)
     /* Increments of the computed quantities, rounded to float for the record
      * and fed back so that the model's sums track p_DR, psi_g within one
      * float rounding of a single increment. */
-    du[0] = (float)(nav->p_dr[0] - nav->p_model[0]);
-    du[1] = (float)(nav->p_dr[1] - nav->p_model[1]);
-    du[2] = (float)(nav->psi_g - nav->psi_model);
-    nav->p_model[0] += (double)du[0];
-    nav->p_model[1] += (double)du[1];
-    nav->psi_model += (double)du[2];
+    /* Second-order compass term (§5): the DR runs along the measured
+     * heading psi + c, so the true motion is shorter along the DR track by
+     * the factor cos c; with E[c^2] = c_hat^2 + P_cc + sigma_cw^2 at the
+     * start of the step the expected increment is scaled by
+     * 1 - E[c^2] / 2.  A known input: it goes into u and the record. */
+    {
+        const double c = nav->kf.x[NAV7_CPSI];
+        const double sw = nav->cfg.model.compass_white_sigma;
+        const double scale = nav->cfg.second_order
+            ? 1.0 - 0.5 * (c * c + nav->kf.P[NAV7_CPSI][NAV7_CPSI] + sw * sw) : 1.0;
+        const double t0 = (nav->p_dr[0] - nav->p_dr_step[0]) * scale + nav->carry[0];
+        const double t1 = (nav->p_dr[1] - nav->p_dr_step[1]) * scale + nav->carry[1];
+        const double t2 = (nav->psi_g - nav->psi_g_step) + nav->carry[2];
+        du[0] = (float)t0;
+        du[1] = (float)t1;
+        du[2] = (float)t2;
+        nav->carry[0] = t0 - (double)du[0];
+        nav->carry[1] = t1 - (double)du[1];
+        nav->carry[2] = t2 - (double)du[2];
+    }
 
     share = dt > 0.0 ? nav->nolock_step / dt : 0.0;
     if (share > 1.0) share = 1.0;
@@ -363,20 +380,24 @@ static void step_commit(aidnav_t *nav, int64_t t)
  * storage write.  Returns with nothing changed on failure; on success the
  * caller calls sample_advance.
  */
-static aidnav_status_t sample_check(const aidnav_t *nav, int64_t t, int aiding,
-                                    int *step)
+static aidnav_status_t sample_check(const aidnav_t *nav, int sensor, int64_t t,
+                                    int aiding, int *step)
 {
     if (nav->t_prev != INT64_MIN && t < nav->t_prev) return AIDNAV_E_TIME;
+    /* a zero time step: a second sample of one sensor at the same utime */
+    if (nav->n_sensor[sensor] && t <= nav->t_sensor[sensor]) return AIDNAV_E_TIME;
     *step = needs_step(nav, t, aiding);
     if (*step) return step_prepare(nav, t);
     return AIDNAV_OK;
 }
 
-static void sample_advance(aidnav_t *nav, int64_t t, int step)
+static void sample_advance(aidnav_t *nav, int sensor, int64_t t, int step)
 {
     integrate(nav, t);
     if (step) step_commit(nav, t);
     nav->t_prev = t;
+    nav->t_sensor[sensor] = t;
+    nav->n_sensor[sensor] = 1;
 }
 
 /* ---- samples ------------------------------------------------------------ */
@@ -393,8 +414,8 @@ aidnav_status_t aidnav_attitude(aidnav_t *nav, const aidnav_attitude_t *s)
         return AIDNAV_E_RANGE;
     for (i = 0; i < 3; i++)
         if (fabs(s->rate[i]) > 10.0) return AIDNAV_E_RANGE;
-    if ((st = sample_check(nav, s->utime, 0, &step)) != AIDNAV_OK) return st;
-    sample_advance(nav, s->utime, step);
+    if ((st = sample_check(nav, S_ATT, s->utime, 0, &step)) != AIDNAV_OK) return st;
+    sample_advance(nav, S_ATT, s->utime, step);
     nav->roll = s->roll;
     nav->pitch = s->pitch;
     for (i = 0; i < 3; i++) nav->rate[i] = s->rate[i];
@@ -417,8 +438,8 @@ aidnav_status_t aidnav_dvl(aidnav_t *nav, const aidnav_dvl_t *s)
     if (s->bottom_lock)
         for (i = 0; i < 3; i++)
             if (fabs(s->velocity[i]) > 20.0) return AIDNAV_E_RANGE;
-    if ((st = sample_check(nav, s->utime, 0, &step)) != AIDNAV_OK) return st;
-    sample_advance(nav, s->utime, step);
+    if ((st = sample_check(nav, S_DVL, s->utime, 0, &step)) != AIDNAV_OK) return st;
+    sample_advance(nav, S_DVL, s->utime, step);
     nav->have_dvl = 1;
     nav->t_dvl = s->utime;
     nav->dvl_lock = s->bottom_lock ? 1 : 0;
@@ -441,8 +462,8 @@ aidnav_status_t aidnav_depth(aidnav_t *nav, const aidnav_depth_t *s)
     if (!nav || !s) return AIDNAV_E_ARG;
     if (!fin(s->depth)) return AIDNAV_E_NONFINITE;
     if (s->depth <= -100.0 || s->depth >= 12000.0) return AIDNAV_E_RANGE;
-    if ((st = sample_check(nav, s->utime, 0, &step)) != AIDNAV_OK) return st;
-    sample_advance(nav, s->utime, step);
+    if ((st = sample_check(nav, S_DEPTH, s->utime, 0, &step)) != AIDNAV_OK) return st;
+    sample_advance(nav, S_DEPTH, s->utime, step);
     nav->depth = s->depth;
     nav->have_depth = 1;
     nav->count.depth++;
@@ -458,8 +479,8 @@ aidnav_status_t aidnav_heading(aidnav_t *nav, const aidnav_heading_t *s)
     if (!nav || !s) return AIDNAV_E_ARG;
     if (!fin(s->heading)) return AIDNAV_E_NONFINITE;
     if (fabs(s->heading) > 100.0) return AIDNAV_E_RANGE;
-    if ((st = sample_check(nav, s->utime, 1, &step)) != AIDNAV_OK) return st;
-    sample_advance(nav, s->utime, step);
+    if ((st = sample_check(nav, S_HEAD, s->utime, 1, &step)) != AIDNAV_OK) return st;
+    sample_advance(nav, S_HEAD, s->utime, step);
     nav->heading_c = wrap_2pi(s->heading + nav->cfg.declination);
     nav->have_heading = 1;
     nav->count.heading++;
@@ -520,9 +541,9 @@ static aidnav_status_t initialise(aidnav_t *nav, const aidnav_fix_t *s,
     nav->initialised = 1;
     nav->t_init = nav->t_step = nav->t_prev = s->utime;
     nav->t_last_fix_used = s->utime;
-    nav->p_dr[0] = nav->p_model[0] = nav->p_dr_step[0] = p[0];
-    nav->p_dr[1] = nav->p_model[1] = nav->p_dr_step[1] = p[1];
-    nav->psi_g = nav->psi_model = nav->psi_g_step = nav->heading_c;
+    nav->p_dr[0] = nav->p_dr_step[0] = p[0];
+    nav->p_dr[1] = nav->p_dr_step[1] = p[1];
+    nav->psi_g = nav->psi_g_step = nav->heading_c;
     nav->count.steps = 1;
     {
         const float zero[3] = {0.0f, 0.0f, 0.0f};
@@ -558,17 +579,20 @@ aidnav_status_t aidnav_fix(aidnav_t *nav, const aidnav_fix_t *s,
     r.threshold = nav->gate_threshold;
     if (!nav->initialised) {
         if (nav->t_prev != INT64_MIN && s->utime < nav->t_prev) return AIDNAV_E_TIME;
+        if (nav->n_sensor[S_FIX] && s->utime <= nav->t_sensor[S_FIX]) return AIDNAV_E_TIME;
         if (nav->have_heading && nav->have_attitude) {
             if ((st = initialise(nav, s, &r)) != AIDNAV_OK) return st;
         } else {
             nav->t_prev = s->utime;
         }
+        nav->t_sensor[S_FIX] = s->utime;
+        nav->n_sensor[S_FIX] = 1;
         nav->count.fix++;
         if (res) *res = r;
         return AIDNAV_OK;
     }
-    if ((st = sample_check(nav, s->utime, 1, &step)) != AIDNAV_OK) return st;
-    sample_advance(nav, s->utime, step);
+    if ((st = sample_check(nav, S_FIX, s->utime, 1, &step)) != AIDNAV_OK) return st;
+    sample_advance(nav, S_FIX, s->utime, step);
     nav->count.fix++;
 
     fix_local(nav, s, nav->origin_lat, nav->origin_lon, nav->RM0, nav->RN0, p, sw);

@@ -102,6 +102,8 @@ typedef struct {
     double dvl_timeout;            /* s: DVL older than this = no bottom lock */
     double fix_timeout;            /* s: flag AIDNAV_F_NO_FIX after this */
     double attitude_timeout;       /* s: flag AIDNAV_F_NO_ATTITUDE after this */
+    int second_order;              /* 1: second-order compass term of the DR
+                                      (docs/MODEL.md §5); 0: purely linear */
     int use_origin;                /* 1: origin below; 0: the first fix */
     double origin_latitude;        /* rad */
     double origin_longitude;       /* rad */
@@ -206,6 +208,8 @@ typedef struct {
     int64_t t_step;                /* time of the current (pending) step */
     int64_t t_init;
     int64_t t_attitude, t_dvl, t_last_fix_used;
+    int64_t t_sensor[5];           /* latest utime per sensor (zero-step check) */
+    int n_sensor[5];
     double origin_lat, origin_lon;
     double RM0, RN0;               /* WGS-84 radii at the origin */
     /* held sensor values */
@@ -213,7 +217,7 @@ typedef struct {
     double v_n[2], psi_dot;
     /* computed quantities */
     double p_dr[2], psi_g;
-    double p_model[2], psi_model;  /* sums of the float-rounded increments */
+    double carry[3];               /* rounding residue of the float increments */
     double p_dr_step[2], psi_g_step; /* p_DR, psi_g at the pending step */
     double nolock_step;            /* s without bottom lock in this step */
     uint32_t step_flags;           /* flags of the pending step */

@@ -447,7 +447,8 @@ lkf_status_t lkf_smooth(lkf_rts_t *ws, const lkf_storage_t *st, int n,
 {
     lkf_sparse_t F;
     double Q[LKF_NPACK(LKF_NMAX)], u[LKF_NMAX];
-    double xf[LKF_NMAX], Pf[LKF_NMAX][LKF_NMAX], xp[LKF_NMAX], dx[LKF_NMAX];
+    double xf[LKF_NMAX], xp[LKF_NMAX], dx[LKF_NMAX];
+    double (*Pf)[LKF_NMAX] = ws ? ws->Pf : NULL;
     size_t size;
     uint64_t k;
     int i, j, e, q;
@@ -525,7 +526,7 @@ lkf_status_t lkf_smooth(lkf_rts_t *ws, const lkf_storage_t *st, int n,
         }
         /* E = D C' (n x n, E[i][j] = sum_m D[i][m] C'[m][j]); P_s = P_f + C E */
         {
-            double E[LKF_NMAX][LKF_NMAX];
+            double (*E)[LKF_NMAX] = ws->E;
             for (i = 0; i < n; i++)
                 for (j = 0; j < n; j++) {
                     double a = 0.0;

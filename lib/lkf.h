@@ -164,13 +164,15 @@ typedef struct {
 typedef int (*lkf_transition_fn)(void *ctx, const uint8_t *user,
                                  lkf_sparse_t *F, double *Q, double *u);
 
-/* Workspace of the backward pass (caller-allocated, about 3 KB). */
+/* Workspace of the backward pass (caller-allocated, about 4 KB). */
 typedef struct {
     double xs[LKF_NMAX];                 /* x_s(k+1) */
     double Ps[LKF_NMAX][LKF_NMAX];       /* P_s(k+1) */
     double FP[LKF_NMAX][LKF_NMAX];       /* F P_f(k), then C' */
     double Pp[LKF_NMAX][LKF_NMAX];       /* P_p(k+1), then its Cholesky factor */
-    double D[LKF_NMAX][LKF_NMAX];        /* P_s(k+1) - P_p(k+1), then C D */
+    double D[LKF_NMAX][LKF_NMAX];        /* P_s(k+1) - P_p(k+1) */
+    double E[LKF_NMAX][LKF_NMAX];        /* D C' */
+    double Pf[LKF_NMAX][LKF_NMAX];       /* P_f(k) */
     uint8_t rec[LKF_RECORD_MAX];         /* record k */
     uint8_t user_next[LKF_USER_MAX];     /* user bytes of record k+1 */
 } lkf_rts_t;

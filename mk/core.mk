@@ -39,3 +39,24 @@ cross: deps
 
 HELP_LINES += "make~check-nomalloc~~fail~if~build/libaidnav.a~references~malloc/calloc/realloc/free"
 HELP_LINES += "make~cross~~~~~~~~~~~Cortex-M7~build~of~the~core:~text/data/bss,~worst~stack~frame"
+
+# C unit tests of the core, plain and under ASan + UBSan.
+CORE_TESTS := test_lkf test_nav
+$(BUILD)/tests/%: tests/%.c tests/testmission.h $(BUILD)/libaidnav.a
+	@mkdir -p $(@D)
+	$(CC) $(TEST_CFLAGS) -Itests $< $(BUILD)/libaidnav.a -lcmocka -lm -o $@
+$(BUILD)/tests-san/%: tests/%.c tests/testmission.h $(BUILD)/libaidnav-san.a
+	@mkdir -p $(@D)
+	$(CC) $(TEST_CFLAGS) $(SAN_FLAGS) -Itests $< $(BUILD)/libaidnav-san.a -lcmocka -lm -o $@
+
+.PHONY: test-core test-core-san
+test-core: $(addprefix $(BUILD)/tests/,$(CORE_TESTS)) check-nomalloc
+	@rc=0; for t in $(CORE_TESTS); do $(BUILD)/tests/$$t || rc=1; done 2>&1 | tee $(BUILD)/test-core.log; \
+	  bash tests/run_suite.sh test-core cat $(BUILD)/test-core.log >/dev/null; \
+	  ! grep -q "FAILED" $(BUILD)/test-core.log
+test-core-san: $(addprefix $(BUILD)/tests-san/,$(CORE_TESTS))
+	@for t in $(CORE_TESTS); do ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1 $(BUILD)/tests-san/$$t; done 2>&1 | tee $(BUILD)/test-core-san.log; \
+	  bash tests/run_suite.sh test-core-san cat $(BUILD)/test-core-san.log >/dev/null; \
+	  ! grep -qE "FAILED|runtime error|ERROR: AddressSanitizer" $(BUILD)/test-core-san.log
+TEST_SUITES += test-core test-core-san
+HELP_LINES += "make~test-core~~~~~~~C~unit~tests~of~the~core~(test-core-san:~under~ASan+UBSan)"

@@ -1,0 +1,321 @@
+#define _POSIX_C_SOURCE 200809L
+/*
+ * test_lkf.c — the generic linear KF + RTS layer on its own (no 7-state
+ * model): closed-form cases, RTS against a batch weighted least-squares
+ * solution, smoothed <= filtered, last smoothed == last filtered, sparse and
+ * whitened updates against dense formulas, memory vs file storage.
+ */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "aidnav_store_file.h"
+#include "aidnav_store_mem.h"
+#include "lkf.h"
+
+static double rel(double a, double b) { return fabs(a - b) / fmax(1e-300, fmax(fabs(a), fabs(b))); }
+
+static uint64_t rs = 88172645463325252ull;
+static double urand(void) { rs ^= rs << 13; rs ^= rs >> 7; rs ^= rs << 17; return (double)(rs >> 11) / 9007199254740992.0; }
+static double nrand(void) { double u = urand() + 1e-300, v = urand(); return sqrt(-2 * log(u)) * cos(6.283185307179586 * v); }
+
+static void one_scalar_update_matches_closed_form(void **st)
+{
+    /* x ~ N(0, p0), z = x + v, v ~ N(0, r): x+ = p0 z / (p0 + r), P+ = p0 r / (p0 + r) */
+    lkf_t kf; lkf_row_t h = {0}; lkf_update_info_t info;
+    double x0 = 0, P0 = 4.0, z = 3.0, r = 1.0;
+    (void)st;
+    assert_int_equal(lkf_init(&kf, 1, &x0, &P0), LKF_OK);
+    lkf_row_add(&h, 0, 1.0);
+    assert_int_equal(lkf_update_scalar(&kf, &h, z, 0.0, r, &info), LKF_OK);
+    assert_true(rel(kf.x[0], 4.0 * 3.0 / 5.0) < 1e-15);
+    assert_true(rel(kf.P[0][0], 4.0 / 5.0) < 1e-15);
+    assert_true(rel(info.innovation_var, 5.0) < 1e-15);
+    assert_true(rel(info.test_ratio, 9.0 / 5.0) < 1e-15);
+}
+
+static void random_walk_reaches_its_riccati_steady_state(void **st)
+{
+    /* x_k = x_{k-1} + w (q), z = x + v (r): steady-state prior variance
+     * p solves p = p r / (p + r) + q  ->  p = (q + sqrt(q^2 + 4 q r)) / 2 */
+    lkf_t kf; lkf_row_t h = {0}; lkf_sparse_t F = {0};
+    double x0 = 0, P0 = 100.0, q = 0.3, r = 2.0, pss;
+    int k;
+    (void)st;
+    lkf_init(&kf, 1, &x0, &P0);
+    lkf_sparse_add(&F, 0, 0, 1.0);
+    lkf_row_add(&h, 0, 1.0);
+    for (k = 0; k < 200; k++) {
+        lkf_predict(&kf, &F, &q, NULL);
+        lkf_update_scalar(&kf, &h, 1.0, 0.0, r, NULL);
+    }
+    lkf_predict(&kf, &F, &q, NULL);
+    pss = (q + sqrt(q * q + 4 * q * r)) / 2;
+    assert_true(rel(kf.P[0][0], pss) < 1e-12);
+}
+
+/* ---- a random linear Gaussian problem, filtered, smoothed and solved in
+ * batch (information form) ------------------------------------------------ */
+#define BN 3
+#define BK 25
+typedef struct { double F[BN][BN], Q[BN][BN], u[BK][BN]; double H[2][BN], R[2]; double z[BK][2]; double x0[BN], P0[BN][BN]; } prob_t;
+
+static void make_problem(prob_t *p)
+{
+    int i, j, k;
+    memset(p, 0, sizeof *p);
+    for (i = 0; i < BN; i++) for (j = 0; j < BN; j++) p->F[i][j] = (i == j ? 0.9 : 0.0) + 0.2 * nrand() * (j > i);
+    for (i = 0; i < BN; i++) { p->Q[i][i] = 0.1 + urand(); p->P0[i][i] = 1.0 + urand(); p->x0[i] = nrand(); }
+    p->Q[0][1] = p->Q[1][0] = 0.05;
+    p->P0[1][2] = p->P0[2][1] = 0.2;
+    p->H[0][0] = 1.0; p->H[0][2] = 0.5; p->H[1][1] = 1.0; p->H[1][2] = -0.3;
+    p->R[0] = 0.5; p->R[1] = 0.8;
+    for (k = 0; k < BK; k++) for (i = 0; i < BN; i++) p->u[k][i] = 0.1 * nrand();
+    for (k = 0; k < BK; k++) { p->z[k][0] = nrand(); p->z[k][1] = nrand(); }
+}
+
+static void problem_F(const prob_t *p, lkf_sparse_t *F)
+{
+    int i, j;
+    memset(F, 0, sizeof *F);
+    for (i = 0; i < BN; i++) for (j = 0; j < BN; j++) if (p->F[i][j] != 0.0) lkf_sparse_add(F, i, j, p->F[i][j]);
+}
+static void problem_Q(const prob_t *p, double *Qp) { int i, j, q = 0; for (i = 0; i < BN; i++) for (j = i; j < BN; j++) Qp[q++] = p->Q[i][j]; }
+
+/* user bytes: the step index, so the callback knows u_k */
+typedef struct { const prob_t *p; } cbctx_t;
+static int transition_cb(void *ctx, const uint8_t *user, lkf_sparse_t *F, double *Q, double *u)
+{
+    const prob_t *p = ((cbctx_t *)ctx)->p;
+    uint32_t k; int i;
+    memcpy(&k, user, 4);
+    problem_F(p, F); problem_Q(p, Q);
+    for (i = 0; i < BN; i++) u[i] = p->u[k][i];
+    return 0;
+}
+
+static void run_forward(const prob_t *p, const lkf_storage_t *s, double xf[BK][BN], double Pf[BK][BN][BN])
+{
+    lkf_t kf; lkf_sparse_t F; lkf_row_t H[2] = {{0}, {0}};
+    double Qp[LKF_NPACK(BN)], R[4] = {p->R[0], 0, 0, p->R[1]};
+    int i, j, k;
+    for (i = 0; i < 2; i++) for (j = 0; j < BN; j++) if (p->H[i][j] != 0) lkf_row_add(&H[i], j, p->H[i][j]);
+    problem_F(p, &F); problem_Q(p, Qp);
+    assert_int_equal(lkf_init(&kf, BN, p->x0, &p->P0[0][0]), LKF_OK);
+    for (k = 0; k < BK; k++) {
+        uint32_t kk = (uint32_t)k;
+        if (k > 0) assert_int_equal(lkf_predict(&kf, &F, Qp, p->u[k]), LKF_OK);
+        assert_int_equal(lkf_update(&kf, 2, H, p->z[k], NULL, R), LKF_OK);
+        /* record k: x_f(k), P_f(k), user = k (the transition into k) */
+        assert_int_equal(lkf_store(&kf, s, (uint64_t)k, &kk, 4), LKF_OK);
+        for (i = 0; i < BN; i++) { xf[k][i] = kf.x[i]; for (j = 0; j < BN; j++) Pf[k][i][j] = kf.P[i][j]; }
+    }
+}
+
+/* Dense SPD solve helpers for the batch oracle (n <= 75). */
+#define BM (BN * BK)
+static int chol(double *A, int n)
+{
+    int i, j, k;
+    for (j = 0; j < n; j++) {
+        double d = A[j * n + j];
+        for (k = 0; k < j; k++) d -= A[j * n + k] * A[j * n + k];
+        if (d <= 0) return -1;
+        d = sqrt(d); A[j * n + j] = d;
+        for (i = j + 1; i < n; i++) { double a = A[i * n + j]; for (k = 0; k < j; k++) a -= A[i * n + k] * A[j * n + k]; A[i * n + j] = a / d; }
+    }
+    return 0;
+}
+static void chol_solve(const double *L, int n, double *b)
+{
+    int i, k;
+    for (i = 0; i < n; i++) { double a = b[i]; for (k = 0; k < i; k++) a -= L[i * n + k] * b[k]; b[i] = a / L[i * n + i]; }
+    for (i = n; i-- > 0;) { double a = b[i]; for (k = i + 1; k < n; k++) a -= L[k * n + i] * b[k]; b[i] = a / L[i * n + i]; }
+}
+static void inv3(const double M[BN][BN], double W[BN][BN])
+{
+    double L[BN * BN], e[BN]; int i, j;
+    for (i = 0; i < BN; i++) for (j = 0; j < BN; j++) L[i * BN + j] = M[i][j];
+    chol(L, BN);
+    for (j = 0; j < BN; j++) { for (i = 0; i < BN; i++) e[i] = i == j; chol_solve(L, BN, e); for (i = 0; i < BN; i++) W[i][j] = e[i]; }
+}
+/* A += G' W G, b += G' W y for a residual block G X - y of m rows */
+static void add_block(double *A, double *b, const double *G, const double *y, const double *W, int m)
+{
+    int i, j, r, c;
+    for (r = 0; r < m; r++) for (c = 0; c < m; c++) {
+        const double w = W[r * m + c];
+        if (w == 0) continue;
+        for (i = 0; i < BM; i++) { if (G[r * BM + i] == 0) continue;
+            b[i] += G[r * BM + i] * w * y[c];
+            for (j = 0; j < BM; j++) A[i * BM + j] += G[r * BM + i] * w * G[c * BM + j]; }
+    }
+}
+
+static void rts_equals_batch_least_squares(void **st)
+{
+    static prob_t p; static uint8_t buf[64 * 1024];
+    static double A[BM * BM], b[BM], G[BN * BM], y[BN], Ainv_col[BM];
+    static double xf[BK][BN], Pf[BK][BN][BN];
+    static lkf_rts_t ws;
+    aidnav_mem_t m; lkf_storage_t s; cbctx_t cx; double W[BN][BN], Wr[4];
+    int seed, i, j, k;
+    (void)st;
+    for (seed = 0; seed < 5; seed++) {
+        make_problem(&p);
+        aidnav_mem_init(&m, buf, sizeof buf); s = aidnav_mem_storage(&m);
+        run_forward(&p, &s, xf, Pf);
+        cx.p = &p;
+        assert_int_equal(lkf_smooth(&ws, &s, BN, 4, BK, transition_cb, &cx), LKF_OK);
+        /* batch: prior on x0, process residuals, measurements */
+        memset(A, 0, sizeof A); memset(b, 0, sizeof b);
+        memset(G, 0, sizeof G); for (i = 0; i < BN; i++) { G[i * BM + i] = 1; y[i] = p.x0[i]; }
+        inv3(p.P0, W); add_block(A, b, G, y, &W[0][0], BN);
+        inv3(p.Q, W);
+        for (k = 1; k < BK; k++) {
+            memset(G, 0, sizeof G);
+            for (i = 0; i < BN; i++) { G[i * BM + k * BN + i] = 1; for (j = 0; j < BN; j++) G[i * BM + (k - 1) * BN + j] = -p.F[i][j]; y[i] = p.u[k][i]; }
+            add_block(A, b, G, y, &W[0][0], BN);
+        }
+        Wr[0] = 1 / p.R[0]; Wr[1] = Wr[2] = 0; Wr[3] = 1 / p.R[1];
+        for (k = 0; k < BK; k++) {
+            memset(G, 0, 2 * BM * sizeof(double));
+            for (i = 0; i < 2; i++) for (j = 0; j < BN; j++) G[i * BM + k * BN + j] = p.H[i][j];
+            add_block(A, b, G, p.z[k], Wr, 2);
+        }
+        assert_int_equal(chol(A, BM), 0);
+        chol_solve(A, BM, b);
+        for (k = 0; k < BK; k++) {
+            double xs[BN], Ps[BN * BN];
+            assert_int_equal(lkf_load(&s, BN, 4, (uint64_t)k, xs, Ps, NULL), LKF_OK);
+            for (i = 0; i < BN; i++) assert_true(fabs(xs[i] - b[k * BN + i]) <= 1e-9 * fmax(1.0, fabs(b[k * BN + i])));
+            /* covariance block = columns of A^-1 */
+            for (j = 0; j < BN; j++) {
+                memset(Ainv_col, 0, sizeof Ainv_col); Ainv_col[k * BN + j] = 1;
+                chol_solve(A, BM, Ainv_col);
+                for (i = 0; i < BN; i++) assert_true(rel(Ps[i * BN + j], Ainv_col[k * BN + i]) < 1e-9 || fabs(Ps[i * BN + j] - Ainv_col[k * BN + i]) < 1e-12);
+            }
+            /* smoothed <= filtered: Pf - Ps positive semi-definite */
+            {
+                double D[BN * BN]; for (i = 0; i < BN * BN; i++) D[i] = Pf[k][i / BN][i % BN] - Ps[i] + (i % (BN + 1) == 0 ? 1e-12 : 0);
+                assert_int_equal(chol(D, BN), 0);
+            }
+            if (k == BK - 1) for (i = 0; i < BN; i++) assert_true(xs[i] == xf[k][i]);
+        }
+    }
+}
+
+static void correlated_R_update_equals_dense_joint_update(void **st)
+{
+    /* K = P H' (H P H' + R)^-1, P+ = (I - K H) P, computed densely */
+    lkf_t kf; lkf_row_t H[2] = {{0}, {0}};
+    double x0[3] = {1, 2, 3}, P0[9] = {2, 0.3, 0.1, 0.3, 1.5, -0.2, 0.1, -0.2, 1.0};
+    double Hd[2][3] = {{1, 0, 0.5}, {0, 1, -1}}, R[4] = {0.5, 0.2, 0.2, 0.4}, z[2] = {0.7, -0.4};
+    double S[2][2], Si[2][2], PHt[3][2], K[3][2], nu[2], x[3], P[3][3], det;
+    int i, j, k;
+    (void)st;
+    for (i = 0; i < 2; i++) for (j = 0; j < 3; j++) if (Hd[i][j] != 0) lkf_row_add(&H[i], j, Hd[i][j]);
+    lkf_init(&kf, 3, x0, P0);
+    assert_int_equal(lkf_update(&kf, 2, H, z, NULL, R), LKF_OK);
+    for (i = 0; i < 3; i++) for (j = 0; j < 2; j++) { PHt[i][j] = 0; for (k = 0; k < 3; k++) PHt[i][j] += P0[i * 3 + k] * Hd[j][k]; }
+    for (i = 0; i < 2; i++) for (j = 0; j < 2; j++) { S[i][j] = R[i * 2 + j]; for (k = 0; k < 3; k++) S[i][j] += Hd[i][k] * PHt[k][j]; }
+    det = S[0][0] * S[1][1] - S[0][1] * S[1][0];
+    Si[0][0] = S[1][1] / det; Si[1][1] = S[0][0] / det; Si[0][1] = -S[0][1] / det; Si[1][0] = -S[1][0] / det;
+    for (i = 0; i < 3; i++) for (j = 0; j < 2; j++) K[i][j] = PHt[i][0] * Si[0][j] + PHt[i][1] * Si[1][j];
+    for (i = 0; i < 2; i++) { nu[i] = z[i]; for (k = 0; k < 3; k++) nu[i] -= Hd[i][k] * x0[k]; }
+    for (i = 0; i < 3; i++) x[i] = x0[i] + K[i][0] * nu[0] + K[i][1] * nu[1];
+    for (i = 0; i < 3; i++) for (j = 0; j < 3; j++) { P[i][j] = P0[i * 3 + j]; for (k = 0; k < 2; k++) P[i][j] -= K[i][k] * PHt[j][k]; }
+    for (i = 0; i < 3; i++) { assert_true(fabs(kf.x[i] - x[i]) < 1e-13); for (j = 0; j < 3; j++) { assert_true(fabs(kf.P[i][j] - P[i][j]) < 1e-13); assert_true(kf.P[i][j] == kf.P[j][i]); } }
+}
+
+static void sparse_predict_equals_dense_products(void **st)
+{
+    lkf_t kf; lkf_sparse_t F = {0};
+    double x0[4] = {1, -2, 0.5, 3}, P0[16], Fd[4][4] = {{1, 0.1, 0, 0}, {0, 0.9, 0, 0.2}, {0, 0, 1, 0}, {0.3, 0, 0, 0.7}};
+    double Q[10] = {0.1, 0.01, 0, 0, 0.2, 0, 0.02, 0.3, 0, 0.4}, u[4] = {0.1, 0.2, 0.3, 0.4}, FP[4][4], Pn, Qf[4][4];
+    int i, j, k, q = 0;
+    (void)st;
+    for (i = 0; i < 4; i++) for (j = 0; j < 4; j++) P0[i * 4 + j] = (i == j ? 2.0 : 0.3 / (1 + i + j));
+    for (i = 0; i < 4; i++) for (j = i; j < 4; j++) { Qf[i][j] = Qf[j][i] = Q[q++]; }
+    for (i = 0; i < 4; i++) for (j = 0; j < 4; j++) if (Fd[i][j] != 0) lkf_sparse_add(&F, i, j, Fd[i][j]);
+    lkf_init(&kf, 4, x0, P0);
+    assert_int_equal(lkf_predict(&kf, &F, Q, u), LKF_OK);
+    for (i = 0; i < 4; i++) for (j = 0; j < 4; j++) { FP[i][j] = 0; for (k = 0; k < 4; k++) FP[i][j] += Fd[i][k] * P0[k * 4 + j]; }
+    for (i = 0; i < 4; i++) {
+        double xn = u[i]; for (k = 0; k < 4; k++) xn += Fd[i][k] * x0[k];
+        assert_true(fabs(kf.x[i] - xn) < 1e-14);
+        for (j = 0; j < 4; j++) { Pn = Qf[i][j]; for (k = 0; k < 4; k++) Pn += FP[i][k] * Fd[j][k]; assert_true(fabs(kf.P[i][j] - Pn) < 1e-14); }
+    }
+}
+
+static void failed_calls_leave_the_filter_byte_identical(void **st)
+{
+    lkf_t kf, before; lkf_row_t h = {0}; lkf_sparse_t F = {0};
+    double x0[2] = {0, 0}, P0[4] = {1, 0, 0, 1}, Q[3] = {0, 0, 0}, bad = NAN, z[2] = {0, INFINITY}, R[4] = {1, 0, 0, 1};
+    lkf_row_t H[2] = {{0}, {0}};
+    (void)st;
+    lkf_init(&kf, 2, x0, P0);
+    lkf_row_add(&h, 0, 1.0); lkf_row_add(&H[0], 0, 1.0); lkf_row_add(&H[1], 1, 1.0);
+    lkf_sparse_add(&F, 0, 0, 1.0); lkf_sparse_add(&F, 1, 1, 1.0);
+    memcpy(&before, &kf, sizeof kf);
+    assert_int_equal(lkf_update_scalar(&kf, &h, bad, 0.0, 1.0, NULL), LKF_E_NONFINITE);
+    assert_int_equal(lkf_update_scalar(&kf, &h, 1.0, 0.0, 0.0, NULL), LKF_E_ARG);
+    assert_int_equal(lkf_update(&kf, 2, H, z, NULL, R), LKF_E_NONFINITE);
+    Q[1] = NAN;
+    assert_int_equal(lkf_predict(&kf, &F, Q, NULL), LKF_E_NONFINITE);
+    assert_memory_equal(&kf, &before, sizeof kf);
+}
+
+/* Memory and file backends give bit-identical smoothed records. */
+static void memory_and_file_backends_are_bit_identical(void **st)
+{
+    static prob_t p; static uint8_t buf[64 * 1024]; static lkf_rts_t ws; static aidnav_file_t fs;
+    static double xf[BK][BN], Pf[BK][BN][BN];
+    char path[] = "/tmp/aidnav-test-lkf-XXXXXX";
+    aidnav_mem_t m; lkf_storage_t sm, sf; aidnav_file_header_t hdr; cbctx_t cx = {&p};
+    int fd, k;
+    (void)st;
+    make_problem(&p);
+    aidnav_mem_init(&m, buf, sizeof buf); sm = aidnav_mem_storage(&m);
+    run_forward(&p, &sm, xf, Pf);
+    assert_int_equal(lkf_smooth(&ws, &sm, BN, 4, BK, transition_cb, &cx), LKF_OK);
+    fd = mkstemp(path); assert_true(fd >= 0); close(fd);
+    memset(&hdr, 0, sizeof hdr);
+    hdr.record_size = (uint32_t)lkf_record_size(BN, 4); hdr.n = BN; hdr.user_bytes = 4; hdr.config_hash = 42;
+    assert_int_equal(aidnav_file_create(&fs, path, &hdr), 0);
+    sf = aidnav_file_storage(&fs);
+    run_forward(&p, &sf, xf, Pf);
+    assert_int_equal(aidnav_file_close(&fs), 0);
+    assert_int_equal(aidnav_file_open(&fs, path, &hdr), 0);
+    sf = aidnav_file_storage(&fs);
+    assert_int_equal(lkf_smooth(&ws, &sf, BN, 4, BK, transition_cb, &cx), LKF_OK);
+    for (k = 0; k < BK; k++) {
+        uint8_t a[LKF_RECORD_MAX], b[LKF_RECORD_MAX];
+        assert_int_equal(sm.read(sm.ctx, (uint64_t)k, a, hdr.record_size), 0);
+        assert_int_equal(sf.read(sf.ctx, (uint64_t)k, b, hdr.record_size), 0);
+        assert_memory_equal(a, b, hdr.record_size);
+    }
+    assert_int_equal(aidnav_file_close(&fs), 0);
+    unlink(path);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(one_scalar_update_matches_closed_form),
+        cmocka_unit_test(random_walk_reaches_its_riccati_steady_state),
+        cmocka_unit_test(rts_equals_batch_least_squares),
+        cmocka_unit_test(correlated_R_update_equals_dense_joint_update),
+        cmocka_unit_test(sparse_predict_equals_dense_products),
+        cmocka_unit_test(failed_calls_leave_the_filter_byte_identical),
+        cmocka_unit_test(memory_and_file_backends_are_bit_identical),
+    };
+    return cmocka_run_group_tests_name("lkf", tests, NULL, NULL);
+}

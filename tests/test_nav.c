@@ -1,0 +1,260 @@
+#define _POSIX_C_SOURCE 200809L
+/*
+ * test_nav.c — the navigator on a small built-in simulated run (fixed
+ * seed, tests/testmission.h): the paper's results (Section V.B), the gate,
+ * recovery, bad input and storage failures leaving the state byte-identical.
+ */
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <cmocka.h>
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "aidnav.h"
+#include "aidnav_store_file.h"
+#include "aidnav_store_mem.h"
+#include "testmission.h"
+
+#define MAXREC 40000
+static uint8_t BUF[(size_t)AIDNAV_RECORD_SIZE * MAXREC];
+static aidnav_t NAV;
+static aidnav_solution_t FILT[MAXREC], SMOO[MAXREC];
+static double TRN[MAXREC];
+static long NF, NS;
+static int outlier_rejected, recovered;
+
+static void observe(void *ctx, const aidnav_t *nav, const tm_event_t *ev)
+{
+    (void)ctx;
+    if (ev->kind == 4 && ev->fix.recovery) recovered = 1;
+    if (ev->kind == 4 && nav->initialised && !ev->fix.used_for_init && !ev->fix.accepted && ev->fix.nis > ev->fix.threshold)
+        outlier_rejected++;
+    /* one filtered solution per step: steps are at heading samples (and the
+     * initialising fix) */
+    if ((ev->kind == 1 && nav->initialised) || (ev->kind == 4 && ev->fix.used_for_init)) {
+        if (NF > 0 && FILT[NF - 1].utime == nav->t_step) { aidnav_solution(nav, &FILT[NF - 1]); return; }
+        aidnav_solution(nav, &FILT[NF]);
+        TRN[NF] = ev->north;
+        NF++;
+    } else if (ev->kind == 4 && NF > 0) {
+        aidnav_solution(nav, &FILT[NF - 1]);
+    }
+}
+static int collect(void *ctx, const aidnav_solution_t *s) { (void)ctx; if (NS < MAXREC) SMOO[NS] = *s; NS++; return 0; }
+
+static void run(tm_config_t *tc, aidnav_config_t *cfg)
+{
+    aidnav_mem_t m; lkf_storage_t st;
+    aidnav_mem_init(&m, BUF, sizeof BUF); st = aidnav_mem_storage(&m);
+    NF = NS = 0; outlier_rejected = 0; recovered = 0;
+    assert_int_equal(aidnav_init(&NAV, cfg, &st), AIDNAV_OK);
+    assert_int_equal(tm_run(tc, &NAV, observe, NULL), 0);
+    assert_int_equal(aidnav_finish(&NAV), AIDNAV_OK);
+    assert_int_equal(aidnav_smooth(&NAV, collect, NULL), AIDNAV_OK);
+    assert_int_equal(NS, (long)aidnav_record_count(&NAV));
+    assert_int_equal(NS, NF);
+}
+
+static void paper_run_shows_the_papers_characteristics(void **st)
+{
+    tm_config_t tc; aidnav_config_t cfg; long k; double fix0, compass;
+    (void)st;
+    tm_config_default(&tc); aidnav_config_default(&cfg);
+    run(&tc, &cfg);
+    /* filtered sigma starts at the fix sigma (white + colored) ... */
+    fix0 = sqrt(cfg.model.fix_colored_sigma * cfg.model.fix_colored_sigma + 1.0 + pow(0.006 * sqrt(100.0 * 100.0 + 100.0 * 100.0), 2));
+    assert_true(fabs(FILT[0].sigma_north - fix0) < 1e-9);
+    /* ... and converges below it */
+    assert_true(FILT[NF / 2].sigma_north < 0.9 * fix0);
+    compass = sqrt(pow(cfg.model.compass_white_sigma, 2) + pow(cfg.model.compass_colored_sigma, 2));
+    for (k = 0; k < NS; k++) {
+        assert_int_equal(SMOO[k].utime, FILT[k].utime);
+        assert_true(SMOO[k].sigma_north <= FILT[k].sigma_north * (1 + 1e-12));
+        assert_true(SMOO[k].sigma_east <= FILT[k].sigma_east * (1 + 1e-12));
+        assert_true(SMOO[k].sigma_heading <= FILT[k].sigma_heading * (1 + 1e-12));
+    }
+    /* smoothed heading sigma at least 10x smaller than the compass's (Fig. 7) */
+    for (k = NS / 10; k < NS; k++) assert_true(SMOO[k].sigma_heading * 10 < compass);
+    /* the last smoothed estimate equals the last filtered */
+    assert_true(SMOO[NS - 1].north == FILT[NF - 1].north && SMOO[NS - 1].heading == FILT[NF - 1].heading &&
+                SMOO[NS - 1].sigma_north == FILT[NF - 1].sigma_north);
+}
+
+static void smoothed_sigma_peaks_in_the_middle_of_a_fix_dropout(void **st)
+{
+    tm_config_t tc; aidnav_config_t cfg; long k, kmax = -1; double smax = 0, t, t0, tpk;
+    (void)st;
+    tm_config_default(&tc); aidnav_config_default(&cfg);
+    tc.dropout_start = 600; tc.dropout_len = 400;
+    run(&tc, &cfg);
+    t0 = (double)SMOO[0].utime;
+    for (k = 0; k < NS; k++) {
+        t = ((double)SMOO[k].utime - t0) * 1e-6;
+        if (t >= 600 && t < 1000 && SMOO[k].sigma_east > smax) { smax = SMOO[k].sigma_east; kmax = k; }
+    }
+    assert_true(kmax >= 0);
+    tpk = ((double)SMOO[kmax].utime - t0) * 1e-6;
+    assert_true(tpk > 600 + 400 / 3.0 && tpk < 1000 - 400 / 3.0);
+    /* the filtered sigma instead grows to the end of the gap */
+    for (k = 0; k < NF; k++) if (((double)FILT[k].utime - t0) * 1e-6 >= 999.0) break;
+    assert_true(FILT[k].sigma_east > smax);
+}
+
+static void gross_outlier_is_rejected_and_counted(void **st)
+{
+    tm_config_t tc; aidnav_config_t cfg;
+    (void)st;
+    tm_config_default(&tc); aidnav_config_default(&cfg);
+    tc.outlier_time = 500; tc.outlier_size = 40;
+    run(&tc, &cfg);
+    assert_int_equal(outlier_rejected, 1);
+    assert_int_equal(NAV.count.fixes_rejected, 1);
+    assert_int_equal(NAV.count.gate_recoveries, 0);
+}
+
+static void filter_recovers_after_a_run_of_rejections(void **st)
+{
+    tm_config_t tc; aidnav_config_t cfg; long k;
+    (void)st;
+    tm_config_default(&tc); aidnav_config_default(&cfg);
+    tc.duration = 1200; tc.jump_time = 600; tc.jump_north = 60;   /* fixes jump 60 m and stay */
+    run(&tc, &cfg);
+    assert_true(recovered);
+    assert_int_equal(NAV.count.fixes_rejected, (uint64_t)(cfg.gate_reset - 1));
+    /* at the end the filter follows the (jumped) fixes again */
+    k = NF - 1;
+    assert_true(fabs(FILT[k].north - (TRN[k] + 60)) < 5.0);
+}
+
+static void bad_samples_return_a_status_and_leave_the_state_byte_identical(void **st)
+{
+    static aidnav_t before;
+    tm_config_t tc; aidnav_config_t cfg; aidnav_mem_t m; lkf_storage_t s;
+    aidnav_attitude_t a = {0}; aidnav_heading_t h = {0}; aidnav_dvl_t d = {0}; aidnav_depth_t dp = {0}; aidnav_fix_t f = {0};
+    int64_t t;
+    (void)st;
+    tm_config_default(&tc); tc.duration = 60; aidnav_config_default(&cfg);
+    aidnav_mem_init(&m, BUF, sizeof BUF); s = aidnav_mem_storage(&m);
+    aidnav_init(&NAV, &cfg, &s);
+    assert_int_equal(tm_run(&tc, &NAV, NULL, NULL), 0);
+    t = NAV.t_prev;
+    memcpy(&before, &NAV, sizeof NAV);
+    a.utime = t + 1000; a.roll = NAN;               assert_int_equal(aidnav_attitude(&NAV, &a), AIDNAV_E_NONFINITE);
+    a.roll = 0; a.rate[2] = INFINITY;               assert_int_equal(aidnav_attitude(&NAV, &a), AIDNAV_E_NONFINITE);
+    a.rate[2] = 0; a.pitch = 1.6;                    assert_int_equal(aidnav_attitude(&NAV, &a), AIDNAV_E_RANGE);
+    h.utime = t + 1000; h.heading = NAN;            assert_int_equal(aidnav_heading(&NAV, &h), AIDNAV_E_NONFINITE);
+    h.utime = t - 1; h.heading = 1.0;               assert_int_equal(aidnav_heading(&NAV, &h), AIDNAV_E_TIME);
+    h.utime = NAV.t_sensor[1];                       assert_int_equal(aidnav_heading(&NAV, &h), AIDNAV_E_TIME);
+    d.utime = t + 1000; d.velocity[0] = NAN; d.bottom_lock = 1; assert_int_equal(aidnav_dvl(&NAV, &d), AIDNAV_E_NONFINITE);
+    d.velocity[0] = 50;                              assert_int_equal(aidnav_dvl(&NAV, &d), AIDNAV_E_RANGE);
+    dp.utime = t + 1000; dp.depth = -INFINITY;      assert_int_equal(aidnav_depth(&NAV, &dp), AIDNAV_E_NONFINITE);
+    f.utime = t + 1000; f.latitude = NAN;           assert_int_equal(aidnav_fix(&NAV, &f, NULL), AIDNAV_E_NONFINITE);
+    f.latitude = 2.0;                                assert_int_equal(aidnav_fix(&NAV, &f, NULL), AIDNAV_E_RANGE);
+    f.latitude = tc.lat0; f.longitude = tc.lon0; f.utime = t - 5; assert_int_equal(aidnav_fix(&NAV, &f, NULL), AIDNAV_E_TIME);
+    assert_memory_equal(&NAV, &before, sizeof NAV);
+}
+
+static int fail_write(void *ctx, uint64_t k, const uint8_t *r, size_t n) { (void)ctx; (void)k; (void)r; (void)n; return -1; }
+
+static void storage_failure_returns_a_status_and_leaves_the_state_byte_identical(void **st)
+{
+    static aidnav_t before;
+    tm_config_t tc; aidnav_config_t cfg; aidnav_mem_t m; lkf_storage_t s; aidnav_heading_t h;
+    (void)st;
+    tm_config_default(&tc); tc.duration = 30; aidnav_config_default(&cfg);
+    aidnav_mem_init(&m, BUF, sizeof BUF); s = aidnav_mem_storage(&m);
+    aidnav_init(&NAV, &cfg, &s);
+    tm_run(&tc, &NAV, NULL, NULL);
+    NAV.store.write = fail_write;
+    memcpy(&before, &NAV, sizeof NAV);
+    h.utime = NAV.t_prev + 100000; h.heading = 1.0;
+    assert_int_equal(aidnav_heading(&NAV, &h), AIDNAV_E_STORAGE);
+    assert_int_equal(aidnav_finish(&NAV), AIDNAV_E_STORAGE);
+    assert_memory_equal(&NAV, &before, sizeof NAV);
+}
+
+static void foreign_truncated_or_other_config_storage_files_are_rejected(void **st)
+{
+    static aidnav_file_t fs;
+    char path[] = "/tmp/aidnav-test-store-XXXXXX";
+    aidnav_file_header_t hdr = {0}, other;
+    uint8_t rec[AIDNAV_RECORD_SIZE] = {0};
+    lkf_storage_t s; FILE *f; int fd, k;
+    (void)st;
+    fd = mkstemp(path); assert_true(fd >= 0); close(fd);
+    hdr.record_size = AIDNAV_RECORD_SIZE; hdr.n = NAV7_N; hdr.user_bytes = AIDNAV_USER_BYTES; hdr.config_hash = 7;
+    assert_int_equal(aidnav_file_create(&fs, path, &hdr), 0);
+    s = aidnav_file_storage(&fs);
+    for (k = 0; k < 1000; k++) assert_int_equal(s.write(s.ctx, (uint64_t)k, rec, sizeof rec), 0);
+    assert_int_equal(aidnav_file_close(&fs), 0);
+    assert_int_equal(aidnav_file_open(&fs, path, &hdr), 0);
+    assert_int_equal(fs.count, 1000);
+    aidnav_file_close(&fs);
+    other = hdr; other.config_hash = 8;
+    assert_int_equal(aidnav_file_open(&fs, path, &other), -1);
+    assert_non_null(strstr(aidnav_file_error(&fs), "another configuration"));
+    assert_int_equal(truncate(path, 256 + 999 * AIDNAV_RECORD_SIZE + 10), 0);
+    assert_int_equal(aidnav_file_open(&fs, path, &hdr), -1);
+    assert_non_null(strstr(aidnav_file_error(&fs), "truncated"));
+    f = fopen(path, "r+b"); fwrite("NOTAIDNV", 1, 8, f); fclose(f);
+    assert_int_equal(aidnav_file_open(&fs, path, &hdr), -1);
+    assert_non_null(strstr(aidnav_file_error(&fs), "not an aidnav storage file"));
+    unlink(path);
+}
+
+static int discard_write(void *ctx, uint64_t k, const uint8_t *r, size_t n) { (void)ctx; (void)k; (void)r; (void)n; return 0; }
+static int no_read(void *ctx, uint64_t k, uint8_t *r, size_t n) { (void)ctx; (void)k; (void)r; (void)n; return -1; }
+static int pd_checks, pd_fail;
+static void pd_check(void *ctx, const aidnav_t *nav, const tm_event_t *ev)
+{
+    lkf_t kf; int i, j;
+    (void)ctx;
+    if (ev->kind != 1 || !nav->initialised || fmod(ev->t, 3600.0) != 0.0) return;
+    kf = nav->kf;
+    for (i = 0; i < NAV7_N; i++) for (j = 0; j < NAV7_N; j++) if (kf.P[i][j] != kf.P[j][i]) pd_fail++;
+    if (lkf_cholesky(kf.P, NAV7_N) != LKF_OK) pd_fail++;
+    pd_checks++;
+}
+
+static void covariance_stays_positive_definite_over_24_hours_with_long_dropouts(void **st)
+{
+    tm_config_t tc; aidnav_config_t cfg; aidnav_mem_t m; lkf_storage_t s; lkf_t kf;
+    int i, j;
+    (void)st;
+    tm_config_default(&tc); aidnav_config_default(&cfg);
+    tc.duration = 86400; tc.tick_hz = 5; tc.compass_div = 5; tc.dvl_div = 1; tc.depth_div = 5; tc.fix_div = 10;
+    tc.turn_start = -1; tc.dropout_start = 20000; tc.dropout_len = 7200; tc.roll_pitch_motion = 0;
+    tc.depth1 = 300;
+    cfg.model.compass_interval = 1.0; cfg.model.mru_interval = 0.2;
+    /* 86 400 steps: a storage that accepts and discards the records is
+     * enough to watch the covariance. */
+    (void)m;
+    s.ctx = NULL; s.write = discard_write; s.read = no_read;
+    aidnav_init(&NAV, &cfg, &s);
+    assert_int_equal(tm_run(&tc, &NAV, pd_check, NULL), 0);
+    assert_true(NAV.count.steps > 86000);
+    assert_true(pd_checks >= 24);
+    kf = NAV.kf;
+    for (i = 0; i < NAV7_N; i++) for (j = 0; j < NAV7_N; j++) assert_true(kf.P[i][j] == kf.P[j][i]);
+    assert_int_equal(lkf_cholesky(kf.P, NAV7_N), LKF_OK);
+    assert_int_equal(pd_fail, 0);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(paper_run_shows_the_papers_characteristics),
+        cmocka_unit_test(smoothed_sigma_peaks_in_the_middle_of_a_fix_dropout),
+        cmocka_unit_test(gross_outlier_is_rejected_and_counted),
+        cmocka_unit_test(filter_recovers_after_a_run_of_rejections),
+        cmocka_unit_test(bad_samples_return_a_status_and_leave_the_state_byte_identical),
+        cmocka_unit_test(storage_failure_returns_a_status_and_leaves_the_state_byte_identical),
+        cmocka_unit_test(foreign_truncated_or_other_config_storage_files_are_rejected),
+        cmocka_unit_test(covariance_stays_positive_definite_over_24_hours_with_long_dropouts),
+    };
+    return cmocka_run_group_tests_name("nav", tests, NULL, NULL);
+}
