@@ -9,3 +9,12 @@ test-sim: $(LCMGEN_STAMP) $(BUILD)/bin/aidnav-sim
 
 .PHONY: test-sim
 HELP_LINES += "make~test-sim~~~~~~~~the~simulator's~tests~(pytest,~tests/python/test_sim.py)"
+
+# Benchmark: a 24-hour survey (the issue's target: under a minute). Prints one
+# line and leaves build/bench/sim.json (wall time, peak RSS, events, bytes).
+BENCHES += bench-sim
+bench-sim: $(LCMGEN_STAMP) $(BUILD)/bin/aidnav-sim
+	@mkdir -p $(BUILD)/bench
+	@$(PY) tests/python/bench_sim.py $(BUILD)/bin/aidnav-sim $(BUILD)/bench
+.PHONY: bench-sim
+HELP_LINES += "make~bench-sim~~~~~~~time~a~24-hour~simulated~survey~(build/bench/sim.json)"

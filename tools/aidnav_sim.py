@@ -170,7 +170,7 @@ def parse(argv):
         setattr(model, key, v)
     if args.outlier_size:
         model.outlier_min_m, model.outlier_max_m = args.outlier_size
-    for k in ("fix_tau_s", "compass_tau_s", "gyro_tau_s", "turn_rate_deg_s"):
+    for k in ("fix_tau_s", "compass_tau_s", "gyro_tau_s", "turn_rate_deg_s", "turn_blend_s"):
         if getattr(model, k) <= 0:
             p.error(f"--set {k}: must be > 0")
     if model.fix_delay_min_s > model.fix_delay_max_s:

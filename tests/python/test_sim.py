@@ -152,6 +152,8 @@ def test_help_exits_0_and_documents_the_model():
     ["--scenario", "paper", "-o", "x.lcmlog", "--seed", "x"],
     ["--scenario", "paper", "-o", "x.lcmlog", "--vessel-log", "x.lcmlog"],
     ["--scenario", "paper", "-o", "x.lcmlog", "--bogus"],
+    ["--scenario", "paper", "-o", "x.lcmlog", "--set", "turn_blend_s=0"],
+    ["--scenario", "paper", "-o", "x.lcmlog", "--latitude", "91"],
 ])
 def test_bad_usage_exits_2_with_one_line_reason(args, tmp_path):
     p = subprocess.run([str(SIM), *args], capture_output=True, text=True, cwd=tmp_path)
@@ -165,6 +167,17 @@ def test_unwritable_output_is_a_one_line_error_not_usage(tmp_path):
                 check=False)
     assert p.returncode == 1
     assert len(p.stderr.strip().splitlines()) == 1 and "no" in p.stderr
+
+
+def test_error_model_defaults_are_those_of_model_md_section_9():
+    """The filter's defaults (docs/MODEL.md §9, DESIGN.md's table), so that a
+    Monte Carlo of the filter over simulated logs is consistent."""
+    assert (M.fix_white_m, M.fix_slant_k, M.fix_colored_m, M.fix_tau_s) == (1.0, 0.006, 1.5, 600.0)
+    assert (M.compass_white_deg, M.compass_colored_deg, M.compass_tau_s) == (1.0, 2.0, 1200.0)
+    assert (M.gyro_colored_deg_h, M.gyro_tau_s, M.gyro_arw_deg_rth) == (10.0, 3600.0, 0.05)
+    assert (M.rp_white_deg, M.dvl_white_m_s, M.depth_white_m) == (0.07, 0.015, 0.1)
+    # and the sample intervals the filter's tau_c, tau_mru, tau_dvl assume
+    assert {c: 50 // p for c, (p, _) in core.SCHEDULE.items()} == RATE_HZ
 
 
 # ---------------------------------------------------------------------------
@@ -567,3 +580,30 @@ def test_survey_plan_keeps_neighbours_30_min_apart_for_a_day():
             assert abs(a["t_start_s"] - b["t_start_s"]) - line_s >= 1800.0
             checked += 1
     assert checked >= 80
+
+
+def test_ellipsoid_geodesy_differs_from_the_plane_by_the_flat_frame_error(tmp, paper):
+    out = tmp / "ellipsoid.lcmlog"
+    run_sim("--scenario", "paper", "--seed", 7, "--declination", 5.0, "--geodesy", "ellipsoid", "-o", out)
+    log = Log(out)
+    m0 = log.msgs["NAV_TRUTH"][0]
+    n, e = log.field("NAV_TRUTH", "north_m"), log.field("NAV_TRUTH", "east_m")
+    ln, le = local_ne(log.field("NAV_TRUTH", "latitude_deg"), log.field("NAV_TRUTH", "longitude_deg"),
+                      m0.origin_latitude_deg, m0.origin_longitude_deg)
+    assert np.allclose(ln, n, atol=1e-6) and np.allclose(le, e, atol=1e-6)
+    # Radii at the current latitude and height h = -depth instead of at the
+    # origin: to first order the §8 frame stretches each step by
+    #   dn = dN depth / R_M,   de = dE (depth / R_N + tan(lat0) north / R_M)
+    pn, pe, pd = (paper.field("NAV_TRUTH", k) for k in ("north_m", "east_m", "depth_m"))
+    lat0 = math.radians(m0.origin_latitude_deg)
+    a, f = 6378137.0, 1 / 298.257223563
+    e2 = f * (2 - f)
+    RN = a / math.sqrt(1 - e2 * math.sin(lat0) ** 2)
+    RM = RN * (1 - e2) / (1 - e2 * math.sin(lat0) ** 2)
+    mid = lambda x: 0.5 * (x[1:] + x[:-1])  # noqa: E731
+    exp_n = np.sum(np.diff(pn) * mid(pd) / RM)
+    exp_e = np.sum(np.diff(pe) * (mid(pd) / RN + math.tan(lat0) * mid(pn) / RM))
+    dn, de = n[-1] - pn[-1], e[-1] - pe[-1]
+    assert dn == pytest.approx(exp_n, rel=0.05, abs=0.005) and de == pytest.approx(exp_e, rel=0.05, abs=0.005)
+    assert math.hypot(dn, de) > 0.1
+    assert [m.encode() for m in log.msgs["HEADING"]] == [m.encode() for m in paper.msgs["HEADING"]]
