@@ -32,6 +32,11 @@ $(BUILD)/bin/aidnav-smooth: $(SMOOTH_OBJS) $(SMOOTH_LCMGEN_OBJS) $(BUILD)/libaid
 
 BINS += $(BUILD)/bin/aidnav-smooth
 
+# Test helper: the reader + lcm-gen decoding, one line per event.
+$(BUILD)/tests/aidnav-lcmdump: tests/c/lcmdump.c $(SMOOTH_DIR)/lcmlog.o $(SMOOTH_DIR)/smooth_decode.o $(SMOOTH_LCMGEN_OBJS)
+	@mkdir -p $(@D)
+	$(CC) $(SMOOTH_CFLAGS) $^ -o $@
+
 # C unit test of the reader (cmocka), with the sanitizers.
 $(BUILD)/tests/test_lcmlog: tests/c/test_lcmlog.c tools/lcmlog.c tools/lcmlog.h
 	@mkdir -p $(@D)
@@ -43,10 +48,11 @@ test-lcmlog: $(BUILD)/tests/test_lcmlog
 
 # The Python suite uses aidnav-sim for the fixture check and the bench mission;
 # every other input is written by the tests themselves.
-test-smooth: $(BUILD)/bin/aidnav-smooth $(LCMGEN_STAMP)
+test-smooth: $(BUILD)/bin/aidnav-smooth $(BUILD)/tests/aidnav-lcmdump $(BUILD)/bin/aidnav-sim $(LCMGEN_STAMP)
 	@mkdir -p $(RESULTS)
 	PYTHONPATH="$(CURDIR)/$(LCMGEN_PY):$(CURDIR)/tools:$(CURDIR)/tests/python" \
-	AIDNAV_BIN="$(CURDIR)/$(BUILD)/bin" \
+	AIDNAV_BIN="$(CURDIR)/$(BUILD)/bin" AIDNAV_LCMDUMP="$(CURDIR)/$(BUILD)/tests/aidnav-lcmdump" \
+	AIDNAV_LCM_BIN="$$($(PY) -c 'import lcm; print(lcm.LCM_BIN_DIR)' 2>/dev/null)" \
 	$(PY) -m pytest -q tests/python/test_smooth*.py --junitxml=$(RESULTS)/test-smooth.xml
 
 TEST_SUITES += test-lcmlog test-smooth
@@ -60,5 +66,13 @@ bench-smooth: $(BUILD)/bin/aidnav-smooth $(BUILD)/bin/aidnav-sim
 	    --out $(BUILD)/bench/smooth.json
 
 BENCHES += bench-smooth
+
+# Regenerate the golden CSV of fixtures/mission-small (review the diff!).
+.PHONY: smooth-golden
+smooth-golden: $(BUILD)/bin/aidnav-smooth
+	$(BUILD)/bin/aidnav-smooth fixtures/mission-small/vehicle.lcmlog fixtures/mission-small/vessel.lcmlog \
+	    -o $(SMOOTH_DIR)/golden.lcmlog --csv fixtures/mission-small/smoothed.csv --quiet
+	@git diff --stat -- fixtures/mission-small/smoothed.csv || true
 HELP_LINES += "make~test-smooth~~~~~aidnav-smooth~tests~(round~trip,~corruption,~merge,~exports,~golden)"
+HELP_LINES += "make~smooth-golden~~~regenerate~fixtures/mission-small/smoothed.csv~(review~the~diff)"
 HELP_LINES += "make~bench-smooth~~~~6-hour~mission~through~aidnav-smooth:~build/bench/smooth.json"

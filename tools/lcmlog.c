@@ -176,24 +176,19 @@ int lcmlog_next(lcmlog_t *lg, lcmlog_event_t *ev)
         const char *bad = check_header(p, avail, &cl, &dl, why, sizeof why);
         uint64_t total = (uint64_t)LCMLOG_HEADER + cl + dl;
         int large = dl > LCMLOG_LOAD_MAX;
-        if (!bad && lg->size != UINT64_MAX && off + total > lg->size) {
-            snprintf(why, sizeof why, "truncated event: it claims %" PRIu64
-                     " bytes, the file ends after %" PRIu64, total, lg->size - off);
-            bad = why;
-        }
-        if (!bad && !large) {
-            avail = ensure(lg, (uint32_t)total + 4u);
+        int past_end = !bad && lg->size != UINT64_MAX && off + total > lg->size;
+        if (!bad && (!large || past_end)) {
+            uint64_t want = total + 4u < LCMLOG_BUF ? total + 4u : LCMLOG_BUF;
+            avail = ensure(lg, (uint32_t)want);
             p = lg->buf + lg->pos;
-            if (avail < total) {
-                snprintf(why, sizeof why, "truncated event: it claims %" PRIu64
-                         " bytes, the file ends after %u", total, avail);
-                bad = why;
-            } else if (avail >= total + 4u && be32(p + total) != LCMLOG_SYNC) {
-                /* Followed by neither the end nor a sync word: is the length
-                 * corrupt (a real event starts inside the claimed data)? */
-                uint32_t c2, d2;
+            int short_ = past_end || avail < total;
+            /* Followed by neither the end nor a sync word, or running past the
+             * end: is the length corrupt (a real event starts inside the
+             * claimed data)? */
+            if (short_ || (avail >= total + 4u && be32(p + total) != LCMLOG_SYNC)) {
+                uint32_t c2, d2, lim = avail < total ? avail : (uint32_t)total;
                 char w2[160];
-                for (uint32_t i = LCMLOG_HEADER + cl; i < total; i++) {
+                for (uint32_t i = LCMLOG_HEADER + cl; i < lim; i++) {
                     if (p[i] != 0xED) continue;
                     if (!check_header(p + i, avail - i, &c2, &d2, w2, sizeof w2)) {
                         snprintf(why, sizeof why, "corrupt data length %u: an event starts"
@@ -202,6 +197,12 @@ int lcmlog_next(lcmlog_t *lg, lcmlog_event_t *ev)
                         break;
                     }
                 }
+            }
+            if (!bad && short_) {
+                uint64_t left = lg->size != UINT64_MAX ? lg->size - off : avail;
+                snprintf(why, sizeof why, "truncated event: it claims %" PRIu64
+                         " bytes, the file ends after %" PRIu64, total, left);
+                bad = why;
             }
         }
         if (bad) {

@@ -102,6 +102,40 @@ static void put_le(FILE *f, const double *v, int n)
     fwrite(b, 8, (size_t)n, f);
 }
 
+/*
+ * Fixed-point decimal with `dec` decimals, as printf("%.*f") but about ten
+ * times faster (the CSV is most of the output time of a long mission):
+ * the value is rounded once, llround(v * 10^dec), then printed as an
+ * integer.  Ties can round differently from printf's exact-binary rounding
+ * in the last digit; the CSV is defined by this function.  Values too large
+ * for the integer path and non-finite ones go through snprintf.
+ */
+static char *put_fixed(char *p, double v, int dec)
+{
+    static const double p10[] = {1, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12};
+    double sc = v * p10[dec];
+    if (!isfinite(sc) || fabs(sc) >= 9e15) return p + sprintf(p, "%.*f", dec, v);
+    long long n = llround(sc);
+    if (n < 0) {
+        *p++ = '-';
+        n = -n;
+    } else if (n == 0 && signbit(v) && sc <= -0.5) {
+        *p++ = '-';
+    }
+    char tmp[24];
+    int k = 0;
+    do {
+        tmp[k++] = (char)('0' + n % 10);
+        n /= 10;
+    } while (n > 0 || k <= dec);
+    while (k > dec) *p++ = tmp[--k];
+    if (dec > 0) {
+        *p++ = '.';
+        while (k > 0) *p++ = tmp[--k];
+    }
+    return p;
+}
+
 static double wrap_pi(double a)
 {
     a = fmod(a + M_PI, 2.0 * M_PI);
@@ -112,12 +146,22 @@ static double wrap_pi(double a)
 int smooth_export_epoch(smooth_export_t *x, const smooth_epoch_t *e)
 {
     double lat = e->latitude * RAD2DEG, lon = e->longitude * RAD2DEG;
-    if (x->fcsv)
-        fprintf(x->fcsv, "%" PRId64 ",%.9f,%.9f,%.4f,%.4f,%.4f,%.7f,%.7f,%.7f,%.4f,%.4f,%.7f,"
-                "%.7f,%.4e,%.4f,%.4f,%" PRIu32 "\n",
-                e->utime, lat, lon, e->depth, e->north, e->east, e->heading, e->roll, e->pitch,
-                e->sigma_north, e->sigma_east, e->sigma_heading, e->compass_error,
-                e->gyro_error, e->fix_error_north, e->fix_error_east, e->flags);
+    if (x->fcsv) {
+        /* resolution: 1e-9 deg (0.1 mm), 0.1 mm, 1e-7 rad, 1e-11 rad/s */
+        char line[512], *p = line;
+        p += sprintf(p, "%" PRId64, e->utime);
+        const double v[15] = {lat, lon, e->depth, e->north, e->east, e->heading, e->roll,
+                              e->pitch, e->sigma_north, e->sigma_east, e->sigma_heading,
+                              e->compass_error, e->gyro_error, e->fix_error_north,
+                              e->fix_error_east};
+        static const int dec[15] = {9, 9, 4, 4, 4, 7, 7, 7, 4, 4, 7, 7, 11, 4, 4};
+        for (int i = 0; i < 15; i++) {
+            *p++ = ',';
+            p = put_fixed(p, v[i], dec[i]);
+        }
+        p += sprintf(p, ",%" PRIu32 "\n", e->flags);
+        fwrite(line, 1, (size_t)(p - line), x->fcsv);
+    }
     if (x->fsbet) {
         /* GPS time: integer microseconds first, then seconds of the start week */
         int64_t gps_us = e->utime + ((int64_t)x->leap_seconds - GPS_EPOCH_UNIX) * 1000000LL;
