@@ -19,6 +19,8 @@ import time
 
 import aidnav_simcore as core
 
+MAX_DURATION_S = 4 * 86400.0
+
 EPILOG_HEAD = """\
 scenarios (--list):
 {scenarios}
@@ -150,6 +152,9 @@ def parse(argv):
         p.error(f"unknown scenario {args.scenario!r} (known: {', '.join(core.SCENARIOS)})")
     if not args.output:
         p.error("-o OUT.lcmlog is required")
+    if args.duration is not None and args.duration > MAX_DURATION_S:
+        p.error(f"--duration {args.duration:g}: at most {MAX_DURATION_S:.0f} s (4 days; the truth is "
+                "held in memory, about 1.4 GB per simulated day)")
     if args.vessel_log and os.path.abspath(args.vessel_log) == os.path.abspath(args.output):
         p.error("--vessel-log must differ from -o")
     if not (-85.0 <= args.latitude <= 85.0):

@@ -154,6 +154,7 @@ def test_help_exits_0_and_documents_the_model():
     ["--scenario", "paper", "-o", "x.lcmlog", "--bogus"],
     ["--scenario", "paper", "-o", "x.lcmlog", "--set", "turn_blend_s=0"],
     ["--scenario", "paper", "-o", "x.lcmlog", "--latitude", "91"],
+    ["--scenario", "survey", "-o", "x.lcmlog", "--duration", "1e7"],
 ])
 def test_bad_usage_exits_2_with_one_line_reason(args, tmp_path):
     p = subprocess.run([str(SIM), *args], capture_output=True, text=True, cwd=tmp_path)
