@@ -364,14 +364,15 @@ def run_live(conv, args, stats):
                 continue
             buf += chunk
             for rec in _frames(buf, pc):
-                t = time.time()
+                t_us = int(round(time.time() * 1e6))
                 n += 1
                 if dump:
                     with dlock:
                         text = ("hex:" + rec.hex()) if isinstance(rec, bytes) else rec
-                        dump.write(f"{t:.6f} {name} {text}\n")
+                        # the dump's time is exactly the receive time used below
+                        dump.write(f"{t_us // 1_000_000}.{t_us % 1_000_000:06d} {name} {text}\n")
                         dump.flush()
-                conv.record(int(round(t * 1e6)), name, rec, f"{name}: record {n}")
+                conv.record(t_us, name, rec, f"{name}: record {n}")
 
     ths = [threading.Thread(target=reader, args=p, daemon=True) for p in ports]
     for th in ths:
