@@ -18,7 +18,11 @@ AR         ?= ar
 CORE_WARN  := -std=c99 -pedantic -Wall -Wextra -Wconversion -Wshadow \
               -Wdouble-promotion -Wstrict-prototypes -Wmissing-prototypes \
               -Wcast-qual -Wundef -Wpointer-arith -Werror
-CORE_CFLAGS ?= -O2 -g $(CORE_WARN)
+# On x86-64 hosts with AVX2 + FMA the core's padded 8-wide row loops
+# vectorise (x86-64-v3, which valgrind also runs); elsewhere the baseline.
+CORE_ARCH ?= $(shell grep -qw avx2 /proc/cpuinfo 2>/dev/null && grep -qw fma /proc/cpuinfo 2>/dev/null && \
+               $(CC) -march=x86-64-v3 -E -x c /dev/null >/dev/null 2>&1 && echo -march=x86-64-v3)
+CORE_CFLAGS ?= -O3 $(CORE_ARCH) -ffp-contract=fast -g $(CORE_WARN)
 # Tests, tools and generated code: warnings on, not -pedantic.
 TEST_CFLAGS ?= -std=c11 -O1 -g -Wall -Wextra -Ilib
 TOOL_CFLAGS ?= -std=c11 -O2 -g -Wall -Wextra -Ilib

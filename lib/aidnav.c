@@ -171,6 +171,7 @@ aidnav_status_t aidnav_init(aidnav_t *nav, const aidnav_config_t *cfg,
     nav->cfg = *cfg;
     nav->store = *store;
     nav7_const_init(&nav->mc, &cfg->model);
+    nav7_cache_init(&nav->cache);
     /* chi-square quantile for 2 degrees of freedom: -2 ln(1 - p) */
     nav->gate_threshold = -2.0 * log1p(-cfg->gate_probability);
     nav->t_prev = INT64_MIN;
@@ -210,21 +211,22 @@ static void user_decode(const uint8_t *ub, double du[3], int64_t *dt_us,
  * the forward pass and the backward pass both call it, so they use
  * bit-identical matrices.
  */
-static void step_matrices(const nav7_const_t *mc, const uint8_t *ub,
-                          lkf_sparse_t *F, double *Q, double *u)
+static void step_matrices(const nav7_const_t *mc, nav7_cache_t *cache,
+                          const uint8_t *ub, lkf_sparse_t *F, double *Q, double *u)
 {
     double du[3], dt;
     int64_t dt_us;
     uint32_t nl, flags;
     user_decode(ub, du, &dt_us, &nl, &flags);
     dt = (double)dt_us * 1e-6;
-    nav7_transition(mc, dt, du, dt * ((double)nl / 65535.0), F, Q, u);
+    nav7_transition(mc, cache, dt, du, dt * ((double)nl / 65535.0), F, Q, u);
 }
 
 static int rts_transition(void *ctx, const uint8_t *user, lkf_sparse_t *F,
                           double *Q, double *u)
 {
-    step_matrices((const nav7_const_t *)ctx, user, F, Q, u);
+    aidnav_t *nav = (aidnav_t *)ctx;
+    step_matrices(&nav->mc, &nav->cache, user, F, Q, u);
     return 0;
 }
 
@@ -364,7 +366,7 @@ static void step_commit(aidnav_t *nav, int64_t t)
 
     nav->count.steps++;
     user_encode(nav->step_user, du, dt_us, nl16, 0);
-    step_matrices(&nav->mc, nav->step_user, &F, Q, u);
+    step_matrices(&nav->mc, &nav->cache, nav->step_user, &F, Q, u);
     lkf_predict(&nav->kf, &F, Q, u);   /* inputs finite by construction */
 
     nav->t_step = t;
@@ -769,7 +771,7 @@ aidnav_status_t aidnav_smooth(aidnav_t *nav, aidnav_solution_fn cb, void *ctx)
     if (!nav || !cb) return AIDNAV_E_ARG;
     if (!nav->finished || nav->smoothed) return AIDNAV_E_ARG;
     ls = lkf_smooth(&nav->rts, &nav->store, NAV7_N, AIDNAV_USER_BYTES,
-                    nav->count.steps, rts_transition, &nav->mc);
+                    nav->count.steps, rts_transition, nav);
     nav->smoothed = 1;
     if (ls == LKF_E_STORAGE) return AIDNAV_E_STORAGE;
     if (ls != LKF_OK) return AIDNAV_E_NUMERIC;

@@ -200,6 +200,7 @@ typedef struct {
     aidnav_config_t cfg;
     double gate_threshold;
     nav7_const_t mc;               /* step-independent model constants */
+    nav7_cache_t cache;            /* dt-only terms of the last transition */
     lkf_storage_t store;
     int initialised, finished, smoothed;
     int have_attitude, have_heading, have_dvl, have_depth;

@@ -73,19 +73,23 @@ static int row_ok(const lkf_row_t *h, int n)
 lkf_status_t lkf_cholesky(double A[LKF_NMAX][LKF_NMAX], int n)
 {
     int i, j, k;
-    /* A = L L' (Cholesky–Banachiewicz), L in the lower triangle. */
-    for (j = 0; j < n; j++) {
-        double d = A[j][j];
-        for (k = 0; k < j; k++) d -= A[j][k] * A[j][k];
-        if (!(d > 0.0) || !finite(d)) return LKF_E_NOT_PD;
-        d = sqrt(d);
-        A[j][j] = d;
-        for (i = j + 1; i < n; i++) {
-            double s = A[i][j];
-            for (k = 0; k < j; k++) s -= A[i][k] * A[j][k];
-            A[i][j] = s / d;
+    /* A = L L' (Cholesky–Banachiewicz, row by row), L in the lower triangle,
+     * the upper triangle zeroed. */
+    for (i = 0; i < n; i++) {
+        double *restrict Li = A[i];
+        for (j = 0; j < i; j++) {
+            const double *restrict Lj = A[j];
+            double s = Li[j];
+            for (k = 0; k < j; k++) s -= Li[k] * Lj[k];
+            Li[j] = s / Lj[j];
         }
-        for (i = 0; i < j; i++) A[i][j] = 0.0;
+        {
+            double d = Li[i];
+            for (k = 0; k < i; k++) d -= Li[k] * Li[k];
+            if (!(d > 0.0) || !finite(d)) return LKF_E_NOT_PD;
+            Li[i] = sqrt(d);
+        }
+        for (j = i + 1; j < n; j++) Li[j] = 0.0;
     }
     return LKF_OK;
 }
@@ -144,9 +148,9 @@ lkf_status_t lkf_predict(lkf_t *kf, const lkf_sparse_t *F, const double *Q,
     memset(FP, 0, sizeof FP);
     for (e = 0; e < F->nnz; e++) {
         const double v = F->val[e];
-        const double *Pr = kf->P[F->col[e]];
-        double *FPr = FP[F->row[e]];
-        for (j = 0; j < n; j++) FPr[j] += v * Pr[j];
+        const double *restrict Pr = kf->P[F->col[e]];
+        double *restrict FPr = FP[F->row[e]];
+        for (j = 0; j < LKF_NMAX; j++) FPr[j] += v * Pr[j];
     }
     /* P = (FP) F' + Q, upper triangle: P[i][j] = sum_e FP[i][col_e] F_e, row_e = j */
     for (i = 0; i < n; i++)
@@ -182,27 +186,31 @@ static void joseph_scalar(lkf_t *kf, const lkf_row_t *h, double nu, double r,
     double s[LKF_NMAX], K[LKF_NMAX], t[LKF_NMAX];
     double M[LKF_NMAX][LKF_NMAX];
     const int n = kf->n;
+    const double iS = 1.0 / S;
     int i, j, e;
-    for (i = 0; i < n; i++) {
-        double a = 0.0;
-        for (e = 0; e < h->nnz; e++) a += kf->P[i][h->idx[e]] * h->val[e];
-        s[i] = a;
-        K[i] = a / S;
+    /* s = P h' = sum_e h_e P[idx_e][.] (P symmetric: rows, not columns) */
+    for (j = 0; j < LKF_NMAX; j++) s[j] = 0.0;
+    for (e = 0; e < h->nnz; e++) {
+        const double v = h->val[e];
+        const double *Pr = kf->P[h->idx[e]];
+        for (j = 0; j < LKF_NMAX; j++) s[j] += v * Pr[j];
     }
+    for (j = 0; j < LKF_NMAX; j++) K[j] = s[j] * iS;
     for (i = 0; i < n; i++)
-        for (j = 0; j < n; j++) M[i][j] = kf->P[i][j] - K[i] * s[j];
+        for (j = 0; j < LKF_NMAX; j++) M[i][j] = kf->P[i][j] - K[i] * s[j];
     for (i = 0; i < n; i++) {
         double a = 0.0;
         for (e = 0; e < h->nnz; e++) a += M[i][h->idx[e]] * h->val[e];
         t[i] = a;
     }
     for (i = 0; i < n; i++) {
-        for (j = i; j < n; j++) {
-            kf->P[i][j] = M[i][j] - t[i] * K[j] + r * K[i] * K[j];
-            kf->P[j][i] = kf->P[i][j];
-        }
+        const double ti = t[i], rKi = r * K[i];
+        for (j = 0; j < LKF_NMAX; j++) kf->P[i][j] = M[i][j] - ti * K[j] + rKi * K[j];
         kf->x[i] += K[i] * nu;
     }
+    /* exact symmetry: mirror the upper triangle */
+    for (i = 0; i < n; i++)
+        for (j = i + 1; j < n; j++) kf->P[j][i] = kf->P[i][j];
 }
 
 static double row_dot(const lkf_row_t *h, const double *x)
@@ -457,16 +465,19 @@ lkf_status_t lkf_smooth(lkf_rts_t *ws, const lkf_storage_t *st, int n,
         return LKF_E_ARG;
     if (nrec == 0) return LKF_OK;
     size = lkf_record_size(n, user_bytes);
+    memset(ws, 0, sizeof *ws);           /* zero padding beyond n (see below) */
 
     if (st->read(st->ctx, nrec - 1, ws->rec, size) != 0) return LKF_E_STORAGE;
     unpack(ws->rec, n, ws->xs, ws->Ps);
     memcpy(ws->user_next, ws->rec + size - user_bytes, user_bytes);
 
     for (k = nrec - 1; k-- > 0;) {
+        double (*FP)[LKF_NMAX] = ws->FP, (*L)[LKF_NMAX] = ws->Pp;
+        double (*D)[LKF_NMAX] = ws->D, (*E)[LKF_NMAX] = ws->E, inv[LKF_NMAX];
         if (st->read(st->ctx, k, ws->rec, size) != 0) return LKF_E_STORAGE;
         unpack(ws->rec, n, xf, Pf);
 
-        memset(&F, 0, sizeof F);
+        F.nnz = 0;
         memset(Q, 0, sizeof Q);
         memset(u, 0, sizeof u);
         if (transition(ctx, ws->user_next, &F, Q, u) != 0) return LKF_E_CALLBACK;
@@ -474,75 +485,92 @@ lkf_status_t lkf_smooth(lkf_rts_t *ws, const lkf_storage_t *st, int n,
         for (e = 0; e < F.nnz; e++)
             if (!finite(F.val[e])) return LKF_E_CALLBACK;
 
-        /* x_p = F x_f + u;  FP = F P_f */
+        /* x_p = F x_f + u;  FP = F P_f (row operations over the padded
+         * width LKF_NMAX: columns >= n of every matrix here stay zero) */
         for (i = 0; i < n; i++) xp[i] = u[i];
-        memset(ws->FP, 0, sizeof ws->FP);
+        memset(FP, 0, sizeof ws->FP);
         for (e = 0; e < F.nnz; e++) {
             const int r = F.row[e], c = F.col[e];
             const double v = F.val[e];
+            double *restrict fr = FP[r];
+            const double *restrict pr = Pf[c];
             xp[r] += v * xf[c];
-            for (j = 0; j < n; j++) ws->FP[r][j] += v * Pf[c][j];
+            for (j = 0; j < LKF_NMAX; j++) fr[j] += v * pr[j];
         }
         /* P_p = FP F' + Q (upper, mirrored); D = P_s1 - P_p */
         for (i = 0; i < n; i++)
-            for (j = i; j < n; j++) ws->Pp[i][j] = 0.0;
+            for (j = i; j < n; j++) L[i][j] = 0.0;
         for (e = 0; e < F.nnz; e++) {
             const int r = F.row[e], c = F.col[e];
             const double v = F.val[e];
-            for (i = 0; i <= r; i++) ws->Pp[i][r] += ws->FP[i][c] * v;
+            for (i = 0; i <= r; i++) L[i][r] += FP[i][c] * v;
         }
         q = 0;
         for (i = 0; i < n; i++)
             for (j = i; j < n; j++) {
-                ws->Pp[i][j] += Q[q++];
-                ws->Pp[j][i] = ws->Pp[i][j];
-                ws->D[i][j] = ws->Ps[i][j] - ws->Pp[i][j];
-                ws->D[j][i] = ws->D[i][j];
+                L[i][j] += Q[q++];
+                L[j][i] = L[i][j];
+                D[i][j] = ws->Ps[i][j] - L[i][j];
+                D[j][i] = D[i][j];
             }
-        /* C' = P_p^-1 FP: Cholesky P_p = L L', solve L Y = FP, L' C' = Y */
-        if (lkf_cholesky(ws->Pp, n) != LKF_OK) return LKF_E_NOT_PD;
-        for (j = 0; j < n; j++) {
-            for (i = 0; i < n; i++) {
-                double a = ws->FP[i][j];
-                int m;
-                for (m = 0; m < i; m++) a -= ws->Pp[i][m] * ws->FP[m][j];
-                ws->FP[i][j] = a / ws->Pp[i][i];
+        /* C' = P_p^-1 FP: P_p = L L' (Cholesky in place), then the two
+         * triangular solves, all right-hand sides at once, row by row */
+        if (lkf_cholesky(L, n) != LKF_OK) return LKF_E_NOT_PD;
+        for (i = 0; i < n; i++) inv[i] = 1.0 / L[i][i];
+        for (i = 0; i < n; i++) {
+            double acc[LKF_NMAX];
+            int m;
+            memcpy(acc, FP[i], sizeof acc);
+            for (m = 0; m < i; m++) {
+                const double l = L[i][m];
+                const double *restrict y = FP[m];
+                for (j = 0; j < LKF_NMAX; j++) acc[j] -= l * y[j];
             }
-            for (i = n; i-- > 0;) {
-                double a = ws->FP[i][j];
-                int m;
-                for (m = i + 1; m < n; m++) a -= ws->Pp[m][i] * ws->FP[m][j];
-                ws->FP[i][j] = a / ws->Pp[i][i];
+            for (j = 0; j < LKF_NMAX; j++) FP[i][j] = acc[j] * inv[i];
+        }
+        for (i = n; i-- > 0;) {
+            double acc[LKF_NMAX];
+            int m;
+            memcpy(acc, FP[i], sizeof acc);
+            for (m = i + 1; m < n; m++) {
+                const double l = L[m][i];
+                const double *y = FP[m];
+                for (j = 0; j < LKF_NMAX; j++) acc[j] -= l * y[j];
             }
+            for (j = 0; j < LKF_NMAX; j++) FP[i][j] = acc[j] * inv[i];
         }
         /* FP now holds C' (FP[m][i] = C[i][m]).
-         * x_s = x_f + C (x_s1 - x_p) */
+         * x_s = x_f + C (x_s1 - x_p) = x_f + sum_m dx_m C'[m][.] */
         for (i = 0; i < n; i++) dx[i] = ws->xs[i] - xp[i];
+        for (j = 0; j < LKF_NMAX; j++) ws->xs[j] = j < n ? xf[j] : 0.0;
         for (i = 0; i < n; i++) {
-            double a = xf[i];
+            const double d = dx[i];
+            for (j = 0; j < LKF_NMAX; j++) ws->xs[j] += d * FP[i][j];
+        }
+        /* E = D C';  P_s = P_f + C E, rows, then mirrored (exact symmetry) */
+        for (i = 0; i < n; i++) {
+            double acc[LKF_NMAX] = {0};
             int m;
-            for (m = 0; m < n; m++) a += ws->FP[m][i] * dx[m];
-            ws->xs[i] = a;
+            for (m = 0; m < n; m++) {
+                const double d = D[i][m];
+                const double *f = FP[m];
+                for (j = 0; j < LKF_NMAX; j++) acc[j] += d * f[j];
+            }
+            memcpy(E[i], acc, sizeof acc);
         }
-        /* E = D C' (n x n, E[i][j] = sum_m D[i][m] C'[m][j]); P_s = P_f + C E */
-        {
-            double (*E)[LKF_NMAX] = ws->E;
-            for (i = 0; i < n; i++)
-                for (j = 0; j < n; j++) {
-                    double a = 0.0;
-                    int m;
-                    for (m = 0; m < n; m++) a += ws->D[i][m] * ws->FP[m][j];
-                    E[i][j] = a;
-                }
-            for (i = 0; i < n; i++)
-                for (j = i; j < n; j++) {
-                    double a = Pf[i][j];
-                    int m;
-                    for (m = 0; m < n; m++) a += ws->FP[m][i] * E[m][j];
-                    ws->Ps[i][j] = a;
-                    ws->Ps[j][i] = a;
-                }
+        for (i = 0; i < n; i++) {
+            double acc[LKF_NMAX];
+            int m;
+            memcpy(acc, Pf[i], sizeof acc);
+            for (m = 0; m < n; m++) {
+                const double c = FP[m][i];
+                const double *e2 = E[m];
+                for (j = 0; j < LKF_NMAX; j++) acc[j] += c * e2[j];
+            }
+            memcpy(ws->Ps[i], acc, sizeof acc);
         }
+        for (i = 0; i < n; i++)
+            for (j = i + 1; j < n; j++) ws->Ps[j][i] = ws->Ps[i][j];
         /* Rewrite record k with the smoothed estimate, keeping its user bytes. */
         memcpy(ws->user_next, ws->rec + size - user_bytes, user_bytes);
         pack(ws->rec, n, ws->xs, &ws->Ps[0][0], ws->user_next, user_bytes);

@@ -156,7 +156,7 @@ typedef struct {
 } lkf_storage_t;
 
 /*
- * Transition callback for the backward pass: fill F (cleared by the caller),
+ * Transition callback for the backward pass: fill F (given empty, nnz = 0),
  * Q (packed, n(n+1)/2) and u (n; zero-filled by the caller) of the transition
  * INTO the step whose record carries `user`.  Return 0, or non-zero on
  * failure.

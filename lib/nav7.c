@@ -71,8 +71,10 @@ double nav7_g(double x)
         double sum = 0.0;
         int n;
         for (n = 3; n < 24; n++) {
-            double c = (n & 1) ? -(2.0 - p2) : (2.0 - p2);
-            sum += c * term;
+            const double c = (n & 1) ? -(2.0 - p2) : (2.0 - p2);
+            const double add = c * term;
+            sum += add;
+            if (fabs(add) <= 1e-17 * fabs(sum)) break;
             term *= x / (double)(n + 1);
             p2 *= 2.0;
         }
@@ -84,22 +86,58 @@ double nav7_g(double x)
 /* Index of (i, j), i <= j, in a packed upper triangle of size n. */
 #define PK(i, j) ((i) * NAV7_N - (i) * ((i) - 1) / 2 + ((j) - (i)))
 
-void nav7_transition(const nav7_const_t *c, double dt, const double du[3],
-                     double t_nolock, lkf_sparse_t *F, double Q[LKF_NPACK(NAV7_N)],
-                     double u[NAV7_N])
+void nav7_cache_init(nav7_cache_t *cache)
+{
+    memset(cache, 0, sizeof *cache);
+    cache->dt = -1.0;
+}
+
+static void dt_terms(const nav7_const_t *c, double dt, nav7_cache_t *t)
 {
     const nav7_params_t *p = &c->p;
-    /* e = 1 - exp(-dt/T), a = 1 - e (expm1: exact for small dt/T) */
-    const double eg = -expm1(-dt / p->gyro_colored_tau);
-    const double ec = -expm1(-dt / p->compass_colored_tau);
-    const double ef = -expm1(-dt / p->fix_colored_tau);
     const double Tg = p->gyro_colored_tau, Tc = p->compass_colored_tau;
     const double sg2 = p->gyro_colored_sigma * p->gyro_colored_sigma;
     const double sc2 = p->compass_colored_sigma * p->compass_colored_sigma;
     const double sf2 = p->fix_colored_sigma * p->fix_colored_sigma;
-    double vn = 0.0, ve = 0.0, k[2], qiso, qkk;
+    t->dt = dt;
+    /* e = 1 - exp(-dt/T) (expm1: exact for small dt/T) */
+    t->eg = -expm1(-dt / Tg);
+    t->ec = -expm1(-dt / Tc);
+    t->ef = -expm1(-dt / p->fix_colored_tau);
+    t->q_dpsi = c->q_psi * dt + 2.0 * sg2 * Tg * Tg * nav7_g(dt / Tg);
+    t->q_dpsi_bg = sg2 * Tg * t->eg * t->eg;
+    t->q_bg = sg2 * t->eg * (2.0 - t->eg);
+    t->q_cpsi = sc2 * t->ec * (2.0 - t->ec);
+    t->q_fix = sf2 * t->ef * (2.0 - t->ef);
+    t->q_kk_colored = 2.0 * sc2 * Tc * Tc * nav7_g(dt / Tc);
+}
+
+static void set_entry(lkf_sparse_t *F, int e, int r, int col, double v)
+{
+    F->row[e] = (uint8_t)r;
+    F->col[e] = (uint8_t)col;
+    F->val[e] = v;
+}
+
+void nav7_transition(const nav7_const_t *c, nav7_cache_t *cache, double dt,
+                     const double du[3], double t_nolock, lkf_sparse_t *F,
+                     double Q[LKF_NPACK(NAV7_N)], double u[NAV7_N])
+{
+    const nav7_params_t *p = &c->p;
+    nav7_cache_t local;
+    const nav7_cache_t *t;
+    const double Tg = p->gyro_colored_tau, Tc = p->compass_colored_tau;
+    const double sc2 = p->compass_colored_sigma * p->compass_colored_sigma;
+    double vn = 0.0, ve = 0.0, k[2], qiso, qkk, fk;
     int i;
 
+    if (cache) {
+        if (cache->dt != dt) dt_terms(c, dt, cache);
+        t = cache;
+    } else {
+        dt_terms(c, dt, &local);
+        t = &local;
+    }
     if (dt > 0.0) {
         vn = du[0] / dt;
         ve = du[1] / dt;
@@ -110,34 +148,35 @@ void nav7_transition(const nav7_const_t *c, double dt, const double du[3],
 
     /* F_y = J F_x J: the off-diagonals linking p, psi to their drivers flip
      * sign (nav7.h). 10 non-zeros. */
-    memset(F, 0, sizeof *F);
-    lkf_sparse_add(F, NAV7_PN, NAV7_PN, 1.0);
-    lkf_sparse_add(F, NAV7_PE, NAV7_PE, 1.0);
-    lkf_sparse_add(F, NAV7_PSI, NAV7_PSI, 1.0);
-    lkf_sparse_add(F, NAV7_BG, NAV7_BG, 1.0 - eg);
-    lkf_sparse_add(F, NAV7_CPSI, NAV7_CPSI, 1.0 - ec);
-    lkf_sparse_add(F, NAV7_CN, NAV7_CN, 1.0 - ef);
-    lkf_sparse_add(F, NAV7_CE, NAV7_CE, 1.0 - ef);
-    lkf_sparse_add(F, NAV7_PSI, NAV7_BG, -Tg * eg);
-    lkf_sparse_add(F, NAV7_PN, NAV7_CPSI, -k[0] * Tc * ec);
-    lkf_sparse_add(F, NAV7_PE, NAV7_CPSI, -k[1] * Tc * ec);
+    fk = Tc * t->ec;
+    set_entry(F, 0, NAV7_PN, NAV7_PN, 1.0);
+    set_entry(F, 1, NAV7_PE, NAV7_PE, 1.0);
+    set_entry(F, 2, NAV7_PSI, NAV7_PSI, 1.0);
+    set_entry(F, 3, NAV7_BG, NAV7_BG, 1.0 - t->eg);
+    set_entry(F, 4, NAV7_CPSI, NAV7_CPSI, 1.0 - t->ec);
+    set_entry(F, 5, NAV7_CN, NAV7_CN, 1.0 - t->ef);
+    set_entry(F, 6, NAV7_CE, NAV7_CE, 1.0 - t->ef);
+    set_entry(F, 7, NAV7_PSI, NAV7_BG, -Tg * t->eg);
+    set_entry(F, 8, NAV7_PN, NAV7_CPSI, -k[0] * fk);
+    set_entry(F, 9, NAV7_PE, NAV7_CPSI, -k[1] * fk);
+    F->nnz = 10;
 
-    /* Q_y = J Q_x J, exact integrals of §5. */
+    /* Q_y = J Q_x J, exact integrals of docs/MODEL.md §5. */
     for (i = 0; i < LKF_NPACK(NAV7_N); i++) Q[i] = 0.0;
     qiso = (c->q_dp_white + c->q_dp_angle * (vn * vn + ve * ve)) * dt +
            p->nolock_q * t_nolock;
-    qkk = 2.0 * sc2 * Tc * Tc * nav7_g(dt / Tc) + c->q_dp_compass * dt;
+    qkk = t->q_kk_colored + c->q_dp_compass * dt;
     Q[PK(NAV7_PN, NAV7_PN)] = qkk * k[0] * k[0] + qiso;
     Q[PK(NAV7_PN, NAV7_PE)] = qkk * k[0] * k[1];
     Q[PK(NAV7_PE, NAV7_PE)] = qkk * k[1] * k[1] + qiso;
-    Q[PK(NAV7_PN, NAV7_CPSI)] = -k[0] * sc2 * Tc * ec * ec;
-    Q[PK(NAV7_PE, NAV7_CPSI)] = -k[1] * sc2 * Tc * ec * ec;
-    Q[PK(NAV7_PSI, NAV7_PSI)] = c->q_psi * dt + 2.0 * sg2 * Tg * Tg * nav7_g(dt / Tg);
-    Q[PK(NAV7_PSI, NAV7_BG)] = -sg2 * Tg * eg * eg;
-    Q[PK(NAV7_BG, NAV7_BG)] = sg2 * eg * (2.0 - eg);
-    Q[PK(NAV7_CPSI, NAV7_CPSI)] = sc2 * ec * (2.0 - ec);
-    Q[PK(NAV7_CN, NAV7_CN)] = sf2 * ef * (2.0 - ef);
-    Q[PK(NAV7_CE, NAV7_CE)] = sf2 * ef * (2.0 - ef);
+    Q[PK(NAV7_PN, NAV7_CPSI)] = -k[0] * sc2 * Tc * t->ec * t->ec;
+    Q[PK(NAV7_PE, NAV7_CPSI)] = -k[1] * sc2 * Tc * t->ec * t->ec;
+    Q[PK(NAV7_PSI, NAV7_PSI)] = t->q_dpsi;
+    Q[PK(NAV7_PSI, NAV7_BG)] = -t->q_dpsi_bg;
+    Q[PK(NAV7_BG, NAV7_BG)] = t->q_bg;
+    Q[PK(NAV7_CPSI, NAV7_CPSI)] = t->q_cpsi;
+    Q[PK(NAV7_CN, NAV7_CN)] = t->q_fix;
+    Q[PK(NAV7_CE, NAV7_CE)] = t->q_fix;
 
     for (i = 0; i < NAV7_N; i++) u[i] = 0.0;
     u[NAV7_PN] = du[0];

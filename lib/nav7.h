@@ -66,6 +66,16 @@ typedef struct {
     double q_psi;                  /* rad^2/s: gyro_arw^2 */
 } nav7_const_t;
 
+/* The terms of a transition that depend on dt only, kept between calls so
+ * that steps of equal length (the usual case) skip the exponentials. */
+typedef struct {
+    double dt;                     /* < 0: empty */
+    double eg, ec, ef;             /* 1 - exp(-dt/T) */
+    double q_dpsi, q_dpsi_bg, q_bg, q_cpsi, q_fix, q_kk_colored;
+} nav7_cache_t;
+
+void nav7_cache_init(nav7_cache_t *cache);
+
 void nav7_params_default(nav7_params_t *p);
 /* 0 when every parameter is finite and positive (nolock_q, gyro_arw >= 0). */
 int nav7_params_check(const nav7_params_t *p);
@@ -74,10 +84,12 @@ void nav7_const_init(nav7_const_t *c, const nav7_params_t *p);
 /*
  * Transition of y over one step of dt seconds (dt >= 0) with DR increments
  * du = (dp_DR_N, dp_DR_E, dpsi_g) and t_nolock seconds without DVL bottom
- * lock.  The step's mean velocity is du[0..1] / dt.  F is cleared and filled
- * with its 10 non-zeros; Q (packed, 28) and u (7) are overwritten.
+ * lock.  The step's mean velocity is du[0..1] / dt.  F is overwritten with
+ * its 10 non-zeros; Q (packed, 28) and u (7) are overwritten.  `cache` may
+ * be NULL; the result is bit-identical with or without it.
  */
-void nav7_transition(const nav7_const_t *c, double dt, const double du[3],
+void nav7_transition(const nav7_const_t *c, nav7_cache_t *cache, double dt,
+                     const double du[3],
                      double t_nolock, lkf_sparse_t *F, double Q[LKF_NPACK(NAV7_N)],
                      double u[NAV7_N]);
 
