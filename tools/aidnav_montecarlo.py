@@ -1,0 +1,372 @@
+#!/usr/bin/env python3
+"""aidnav-montecarlo: filter and smoother consistency over many simulated seeds.
+
+    aidnav-montecarlo --scenario NAME --runs N [--seed0 S] [--duration S] [--out DIR]
+
+For each seed: aidnav-sim (scenario NAME) -> the smoother -> errors of
+NAV_FILTERED and NAV_SMOOTHED against NAV_TRUTH (truth interpolated to the
+solution epochs and compared in the solution's own frame, aidnav_navlog).
+Per axis (north, east, heading) and solution it reports:
+
+  RMS error        over every epoch of every run
+  RMS sigma        sqrt(mean sigma^2), what the filter claims the RMS is
+  within 1 sigma   fraction of epochs with |error| <= sigma (68.3 % expected)
+  mean NEES        z^2 = (error/sigma)^2 averaged over runs at each epoch and
+                   then over the epochs; for a consistent filter the run
+                   average of one epoch is chi^2(N)/N distributed, so its
+                   two-sided 95 % band is [chi2(0.025, N)/N, chi2(0.975, N)/N]
+                   (Bar-Shalom, Li & Kirubarajan 2001, §5.4); also the
+                   fraction of epochs whose run average lies in that band.
+
+NEES is per axis (1 degree of freedom): nav_t carries the three sigmas but
+not the covariances between them, so a joint 3-dof NEES cannot be formed
+from the published solution.
+
+Cores: "c" is aidnav-smooth (lib/, the C core).  The second core, the
+C++/Eigen oracle of tests/oracle/, has no smoother program reading LCM logs
+yet: --core both / oracle need one (--oracle-smooth PROGRAM, same command
+line as aidnav-smooth) and say so when it is missing; --core auto (default)
+runs both when the program exists and the C core alone otherwise, and the
+table names the cores that ran.
+"""
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import json
+import math
+import os
+import pathlib
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+from scipy import stats
+
+import aidnav_navlog as nl
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+BIN = pathlib.Path(os.environ.get("AIDNAV_BIN", ROOT / "build" / "bin"))
+AXES = ("north", "east", "heading")
+SOLUTIONS = ("filtered", "smoothed")
+ORACLE_DEFAULT = BIN / "aidnav-smooth-oracle"
+
+EPILOG = f"""\
+outputs in DIR (default build/montecarlo/NAME): montecarlo.json,
+montecarlo.md (the table, also printed), montecarlo.png (RMS error and RMS
+sigma against time; run-averaged z^2 against time with its 95 % band).
+
+The second core: {ORACLE_DEFAULT.name} (tests/oracle/, C++/Eigen) is not wired
+unless that program exists; see the description above.
+
+exit status: 0 success (whatever the consistency figures are), 2 bad usage,
+1 a run failed (one line: seed, program, its error).
+"""
+
+
+class Usage(Exception):
+    pass
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise Usage(message)
+
+
+def positive_int(s):
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {s!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1: {s}")
+    return v
+
+
+def positive_float(s):
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {s!r}") from None
+    if not (v > 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"must be > 0: {s}")
+    return v
+
+
+def build_parser():
+    p = Parser(prog="aidnav-montecarlo", formatter_class=argparse.RawDescriptionHelpFormatter,
+               description="Monte Carlo consistency of the aided-navigation filter and smoother: N seeds "
+               "through aidnav-sim and the smoother; per-axis RMS against sigma, fraction "
+               "within 1 sigma, mean NEES with its chi-square 95 % band.", epilog=EPILOG)
+    p.add_argument("--scenario", required=True, metavar="NAME", help="aidnav-sim scenario (paper, survey, dropout)")
+    p.add_argument("--runs", required=True, type=positive_int, metavar="N", help="number of seeds")
+    p.add_argument("--seed0", type=int, default=1, metavar="S", help="first seed (default 1): seeds S .. S+N-1")
+    p.add_argument("--duration", type=positive_float, metavar="S", help="mission length (default: the scenario's)")
+    p.add_argument("--sim-arg", action="append", default=[], metavar="ARG",
+                   help="extra argument for aidnav-sim (repeatable, e.g. --sim-arg=--set=fix_colored_m=1.0)")
+    p.add_argument("--config", metavar="F", help="INI configuration for the smoother")
+    p.add_argument("--core", choices=("auto", "c", "oracle", "both"), default="auto",
+                   help="which smoother core(s) to run (default auto: both if the oracle program exists)")
+    p.add_argument("--oracle-smooth", default=str(ORACLE_DEFAULT), metavar="PROGRAM",
+                   help=f"smoother program on the oracle core (default {ORACLE_DEFAULT})")
+    p.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1, metavar="J",
+                   help="runs in parallel (default: the number of CPUs)")
+    p.add_argument("--out", metavar="DIR", help="output directory (default build/montecarlo/NAME)")
+    p.add_argument("--keep", action="store_true", help="keep the simulated and smoothed logs in DIR/runs")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    return p
+
+
+class RunError(Exception):
+    pass
+
+
+def _run(cmd, seed):
+    p = subprocess.run([str(c) for c in cmd], capture_output=True, text=True)
+    if p.returncode != 0:
+        err = (p.stderr.strip().splitlines() or ["(no message)"])[-1]
+        raise RunError(f"seed {seed}: {pathlib.Path(cmd[0]).name} exited {p.returncode}: {err}")
+
+
+def one_run(seed, args, cores, work):
+    """Simulate one seed, smooth it with each core; per core and solution the
+    error and sigma arrays on the solution epochs."""
+    import aidnav
+    mission = os.path.join(work, f"mission-{seed}.lcmlog")
+    cmd = [BIN / "aidnav-sim", "--scenario", args.scenario, "--seed", seed, "-o", mission, "--quiet"]
+    if args.duration:
+        cmd += ["--duration", args.duration]
+    _run(cmd + list(args.sim_arg), seed)
+    log = nl.read_logs([mission], ["NAV_TRUTH"])
+    truth = nl.decode(log, "NAV_TRUTH", aidnav.nav_t)
+    if len(truth) == 0:
+        raise RunError(f"seed {seed}: {mission}: no NAV_TRUTH")
+    out = {}
+    for core, prog in cores.items():
+        nav = os.path.join(work, f"nav-{seed}-{core}.lcmlog")
+        cmd = [prog, mission, "-o", nav, "--quiet"] + (["--config", args.config] if args.config else [])
+        _run(cmd, seed)
+        nlog = nl.read_logs([nav], ["NAV_FILTERED", "NAV_SMOOTHED"])
+        if nlog.bad or nlog.refused:
+            raise RunError(f"seed {seed}: {nav}: damaged output ({(nlog.bad + nlog.refused)[0]})")
+        res = {}
+        for sol, ch in (("filtered", "NAV_FILTERED"), ("smoothed", "NAV_SMOOTHED")):
+            nv = nl.nav_from(nl.decode(nlog, ch, aidnav.nav_t), ch)
+            if nv is None:
+                raise RunError(f"seed {seed}: {nav}: no {ch}")
+            e = nl.errors(nv, truth)
+            res[sol] = {"utime": e.utime, "north": e.north, "east": e.east, "heading": e.heading,
+                        "sigma_north": e.sigma_north, "sigma_east": e.sigma_east,
+                        "sigma_heading": e.sigma_heading}
+        out[core] = res
+        if not args.keep:
+            os.unlink(nav)
+    if not args.keep:
+        os.unlink(mission)
+    return seed, out
+
+
+def chi2_band(n_runs, dof=1, p=0.95):
+    lo = stats.chi2.ppf((1 - p) / 2, n_runs * dof) / n_runs
+    hi = stats.chi2.ppf((1 + p) / 2, n_runs * dof) / n_runs
+    return float(lo), float(hi)
+
+
+def aggregate(results, n_runs):
+    """results: [ {sol: arrays} ] per run (one core). Statistics per solution and axis."""
+    t_common = results[0]["smoothed"]["utime"]
+    for r in results[1:]:
+        for sol in SOLUTIONS:
+            t_common = np.intersect1d(t_common, r[sol]["utime"])
+    if len(t_common) == 0:
+        raise RunError("the runs share no epoch (different durations?)")
+    lo, hi = chi2_band(n_runs)
+    stats_out, series = {}, {}
+    for sol in SOLUTIONS:
+        so, se = {}, {}
+        for ax in AXES:
+            E, S = [], []
+            for r in results:
+                idx = np.searchsorted(r[sol]["utime"], t_common)
+                E.append(r[sol][ax][idx])
+                S.append(r[sol]["sigma_" + ax][idx])
+            E, S = np.array(E), np.array(S)
+            ok = np.isfinite(E).all(axis=0) & (S > 0).all(axis=0)
+            E, S = E[:, ok], S[:, ok]
+            z2 = (E / S) ** 2
+            z2_run_mean = z2.mean(axis=0)            # per epoch, over runs
+            scale = math.degrees(1) if ax == "heading" else 1.0
+            unit = "deg" if ax == "heading" else "m"
+            mean_nees = float(z2_run_mean.mean())
+            so[ax] = {f"rms_error_{unit}": float(np.sqrt(np.mean(E ** 2))) * scale,
+                      f"rms_sigma_{unit}": float(np.sqrt(np.mean(S ** 2))) * scale,
+                      f"mean_sigma_{unit}": float(np.mean(S)) * scale,
+                      f"mean_error_{unit}": float(np.mean(E)) * scale,
+                      "within_1sigma": float(np.mean(np.abs(E) <= S)),
+                      "mean_nees": mean_nees,
+                      "nees_band_95": [lo, hi],
+                      "mean_nees_in_band": bool(lo <= mean_nees <= hi),
+                      "epochs_nees_in_band": float(np.mean((z2_run_mean >= lo) & (z2_run_mean <= hi))),
+                      "epochs": int(ok.sum())}
+            se[ax] = {"t": (t_common[ok] - t_common[0]) * 1e-6,
+                      "rms_error": np.sqrt(np.mean(E ** 2, axis=0)) * scale,
+                      "rms_sigma": np.sqrt(np.mean(S ** 2, axis=0)) * scale,
+                      "z2": z2_run_mean}
+        stats_out[sol], series[sol] = so, se
+    return stats_out, series
+
+
+def table(name, core_stats, n_runs, header):
+    lo, hi = chi2_band(n_runs)
+    lines = [header, "",
+             "| core | solution | axis | RMS error | RMS sigma | within 1 sigma | mean NEES | "
+             f"NEES 95 % band | epochs in band |",
+             "|---|---|---|---:|---:|---:|---:|---|---:|"]
+    for core, st in core_stats.items():
+        for sol in SOLUTIONS:
+            for ax in AXES:
+                s = st[sol][ax]
+                u = "deg" if ax == "heading" else "m"
+                lines.append(f"| {core} | {sol} | {ax} | {s[f'rms_error_{u}']:.3f} {u} | "
+                             f"{s[f'rms_sigma_{u}']:.3f} {u} | {s['within_1sigma']:.3f} | "
+                             f"{s['mean_nees']:.3f} | [{lo:.2f}, {hi:.2f}] "
+                             f"{'in' if s['mean_nees_in_band'] else 'OUT'} | "
+                             f"{s['epochs_nees_in_band']:.2f} |")
+    return "\n".join(lines)
+
+
+def plot(series_by_core, n_runs, title, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    lo, hi = chi2_band(n_runs)
+    fig, axes = plt.subplots(3, 2, figsize=(14, 10), sharex=True)
+    colors = {"filtered": "tab:blue", "smoothed": "tab:red"}
+    styles = {"c": "-", "oracle": (0, (1, 1))}
+    for core, series in series_by_core.items():
+        for sol in SOLUTIONS:
+            for i, ax_name in enumerate(AXES):
+                s = series[sol][ax_name]
+                u = "deg" if ax_name == "heading" else "m"
+                a = axes[i, 0]
+                a.plot(s["t"], s["rms_error"], styles[core], color=colors[sol], lw=1,
+                       label=f"{sol} RMS error ({core})")
+                a.plot(s["t"], s["rms_sigma"], "--", color=colors[sol], lw=1.5,
+                       label=f"{sol} RMS sigma ({core})")
+                a.set_ylabel(f"{ax_name} ({u})")
+                a.set_ylim(bottom=0)
+                b = axes[i, 1]
+                b.plot(s["t"], s["z2"], styles[core], color=colors[sol], lw=0.8,
+                       label=f"{sol} ({core})")
+                b.set_ylabel(f"{ax_name}: mean z^2 over runs")
+                b.set_yscale("log")
+    for i in range(3):
+        axes[i, 1].axhline(1.0, color="k", lw=0.8)
+        axes[i, 1].axhspan(lo, hi, color="0.85", zorder=0, label=f"chi-square 95 % band (N = {n_runs})")
+        for a in axes[i]:
+            a.grid(True, which="both", alpha=0.3)
+    axes[0, 0].legend(fontsize=7, ncol=2, loc="upper right")
+    axes[0, 1].legend(fontsize=7, loc="upper right")
+    axes[0, 0].set_title("RMS error over runs and RMS of the filter's sigma")
+    axes[0, 1].set_title("NEES per axis, averaged over runs, with its 95 % band")
+    for a in axes[2]:
+        a.set_xlabel("time since the first fix (s)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def main(argv=None) -> int:
+    try:
+        args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
+    except Usage as e:
+        print(f"aidnav-montecarlo: {e}\n(aidnav-montecarlo --help for usage)", file=sys.stderr)
+        return 2
+    show = sys.stderr.isatty() and not args.quiet
+    oracle = pathlib.Path(args.oracle_smooth)
+    oracle_ok = oracle.is_file() and os.access(oracle, os.X_OK)
+    note = None
+    if args.core in ("oracle", "both") and not oracle_ok:
+        print(f"aidnav-montecarlo: --core {args.core}: the oracle smoother {oracle} does not exist: "
+              "the C++/Eigen core (tests/oracle/) is not wired to LCM logs yet", file=sys.stderr)
+        return 2
+    cores = {}
+    if args.core in ("auto", "c", "both"):
+        cores["c"] = BIN / "aidnav-smooth"
+    if args.core in ("oracle", "both") or (args.core == "auto" and oracle_ok):
+        cores["oracle"] = oracle
+    if "oracle" not in cores:
+        note = (f"second core not run: no oracle smoother program ({oracle}); "
+                "the C++/Eigen oracle of tests/oracle/ is not wired to LCM logs yet")
+    for c, prog in list(cores.items()) + [("sim", BIN / "aidnav-sim")]:
+        if not pathlib.Path(prog).is_file():
+            print(f"aidnav-montecarlo: {prog}: no such program (run make)", file=sys.stderr)
+            return 1
+    out = pathlib.Path(args.out or ROOT / "build" / "montecarlo" / args.scenario)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        work = str(out / "runs") if args.keep else tempfile.mkdtemp(prefix="aidnav-mc-")
+        os.makedirs(work, exist_ok=True)
+    except OSError as e:
+        print(f"aidnav-montecarlo: {out}: cannot create: {e.strerror}", file=sys.stderr)
+        return 1
+    seeds = list(range(args.seed0, args.seed0 + args.runs))
+    t_start = time.monotonic()
+    results = {}
+    try:
+        with cf.ThreadPoolExecutor(max_workers=args.jobs) as ex:
+            futs = [ex.submit(one_run, s, args, cores, work) for s in seeds]
+            for k, f in enumerate(cf.as_completed(futs)):
+                seed, r = f.result()
+                results[seed] = r
+                if show:
+                    sys.stderr.write(f"\raidnav-montecarlo: {k + 1}/{len(seeds)} runs, "
+                                     f"{time.monotonic() - t_start:.0f} s   ")
+    except RunError as e:
+        print(f"\naidnav-montecarlo: {e}" if show else f"aidnav-montecarlo: {e}", file=sys.stderr)
+        return 1
+    finally:
+        if not args.keep:
+            shutil.rmtree(work, ignore_errors=True)
+    if show:
+        sys.stderr.write("\n")
+    n = len(seeds)
+    core_stats, core_series = {}, {}
+    try:
+        for core in cores:
+            core_stats[core], core_series[core] = aggregate([results[s][core] for s in seeds], n)
+    except RunError as e:
+        print(f"aidnav-montecarlo: {e}", file=sys.stderr)
+        return 1
+    dur = core_series["c" if "c" in core_series else "oracle"]["smoothed"]["north"]["t"][-1]
+    header = (f"Monte Carlo: scenario {args.scenario}, {n} runs (seeds {seeds[0]}-{seeds[-1]}), "
+              f"{dur:.0f} s each, cores: {', '.join(cores)}"
+              + (f"\n\nNote: {note}" if note else ""))
+    tab = table(args.scenario, core_stats, n, header)
+    summary = {"scenario": args.scenario, "runs": n, "seeds": seeds, "duration_s": float(dur),
+               "sim_args": args.sim_arg, "config": args.config, "cores": list(cores),
+               "note": note, "nees_band_95": list(chi2_band(n)),
+               "stats": core_stats, "wall_time_s": round(time.monotonic() - t_start, 1)}
+    try:
+        with open(out / "montecarlo.json", "w", encoding="utf-8") as f:
+            json.dump(summary, f, indent=2)
+            f.write("\n")
+        with open(out / "montecarlo.md", "w", encoding="utf-8") as f:
+            f.write(tab + "\n\n![montecarlo.png](montecarlo.png)\n")
+        plot(core_series, n, f"Monte Carlo, scenario {args.scenario}: {n} runs, cores {', '.join(cores)}",
+             out / "montecarlo.png")
+    except OSError as e:
+        print(f"aidnav-montecarlo: {out}: cannot write: {e.strerror}", file=sys.stderr)
+        return 1
+    print(tab)
+    print(f"\nwrote {out / 'montecarlo.json'}, {out / 'montecarlo.md'}, {out / 'montecarlo.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
