@@ -22,7 +22,9 @@ CORE_WARN  := -std=c99 -pedantic -Wall -Wextra -Wconversion -Wshadow \
 # vectorise (x86-64-v3, which valgrind also runs); elsewhere the baseline.
 CORE_ARCH ?= $(shell grep -qw avx2 /proc/cpuinfo 2>/dev/null && grep -qw fma /proc/cpuinfo 2>/dev/null && \
                $(CC) -march=x86-64-v3 -E -x c /dev/null >/dev/null 2>&1 && echo -march=x86-64-v3)
-CORE_CFLAGS ?= -O3 $(CORE_ARCH) -ffp-contract=fast -g $(CORE_WARN)
+# The hot loops are written as explicit row vectors (lib/lkf.c); GCC's loop
+# vectoriser only adds peeling to the short runtime-bound loops, so it is off.
+CORE_CFLAGS ?= -O3 $(CORE_ARCH) -ffp-contract=fast -fno-tree-loop-vectorize -g $(CORE_WARN)
 # Tests, tools and generated code: warnings on, not -pedantic.
 TEST_CFLAGS ?= -std=c11 -O1 -g -Wall -Wextra -Ilib
 TOOL_CFLAGS ?= -std=c11 -O2 -g -Wall -Wextra -Ilib

@@ -612,14 +612,16 @@ aidnav_status_t aidnav_fix(aidnav_t *nav, const aidnav_fix_t *s,
     r.innovation[1] = nu[1];
     if (nis > nav->gate_threshold) {
         nav->count.consecutive_rejections++;
-        if (nav->count.consecutive_rejections < nav->cfg.gate_reset) {
+        if (nav->count.consecutive_rejections <= nav->cfg.gate_reset) {
             nav->count.fixes_rejected++;
             nav->step_flags |= AIDNAV_F_FIX_REJECTED;
             if (res) *res = r;
             return AIDNAV_OK;
         }
-        /* Recovery: a run of rejections means the filter, not the fixes, is
-         * off.  Widen the position covariance by the innovation and apply. */
+        /* Recovery (§6): after gate_reset consecutive rejections the next
+         * rejected fix is applied — a run of rejections means the filter,
+         * not the fixes, is off.  Widen the position covariance by the
+         * innovation first. */
         {
             double add[LKF_NPACK(NAV7_N)] = {0};
             add[0] = nu[0] * nu[0];                 /* (p_N, p_N) */

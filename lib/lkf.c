@@ -25,6 +25,132 @@ const char *lkf_status_str(lkf_status_t s)
 
 static int finite(double v) { return v - v == 0.0; }
 
+/*
+ * All matrices are LKF_NMAX x LKF_NMAX with the states beyond n ("padding")
+ * kept exactly zero (lkf_init and unpack zero them, and every operation
+ * below maps zero padding to zero padding).  The kernels therefore loop
+ * over the full width W = LKF_NMAX with constant bounds: the compiler
+ * unrolls and vectorises them (two 4-wide vectors per row at W = 8), and
+ * the padding costs W/n more flops but no control flow.
+ */
+#define W LKF_NMAX
+typedef double lkf_mat_t[W][W];
+
+/* all finite?  (a sum of the values is finite unless one is NaN/Inf; a
+ * false alarm needs values near 1e308, which are rejected as well) */
+static int all_finite(const double *v, int n)
+{
+    double s = 0.0;
+    int i;
+    for (i = 0; i < n; i++) s += v[i] * 0.0;
+    return s == 0.0;
+}
+
+/* y += a x over a full row.  With GCC/Clang the row is handled as
+ * LKF_NMAX/4 vectors of 4 doubles (GNU vector extension: AVX2 on x86-64-v3,
+ * plain scalar code where the target has no such vectors); the portable
+ * loop otherwise. */
+#if defined(__GNUC__) && (LKF_NMAX % 4 == 0) && !defined(LKF_NO_VECTOR)
+typedef double lkf_v4_t __attribute__((vector_size(32), aligned(8), may_alias));
+static inline void row_axpy(double *restrict y, double a, const double *restrict x)
+{
+    lkf_v4_t *yv = (lkf_v4_t *)(void *)y;
+    const lkf_v4_t *xv = (const lkf_v4_t *)(const void *)x;
+    int v;
+    for (v = 0; v < LKF_NMAX / 4; v++) yv[v] += a * xv[v];
+}
+static inline void row_scale(double *y, double a)
+{
+    lkf_v4_t *yv = (lkf_v4_t *)(void *)y;
+    int v;
+    for (v = 0; v < LKF_NMAX / 4; v++) yv[v] *= a;
+}
+static inline void row_set(double *restrict y, double a, const double *restrict x)
+{
+    lkf_v4_t *yv = (lkf_v4_t *)(void *)y;
+    const lkf_v4_t *xv = (const lkf_v4_t *)(const void *)x;
+    int v;
+    for (v = 0; v < LKF_NMAX / 4; v++) yv[v] = a * xv[v];
+}
+static inline void row_mul(double *restrict y, const double *a, const double *x)
+{
+    lkf_v4_t *yv = (lkf_v4_t *)(void *)y;
+    const lkf_v4_t *av = (const lkf_v4_t *)(const void *)a, *xv = (const lkf_v4_t *)(const void *)x;
+    int v;
+    for (v = 0; v < LKF_NMAX / 4; v++) yv[v] = av[v] * xv[v];
+}
+static inline void row_sub(double *restrict d, const double *a, const double *b)
+{
+    lkf_v4_t *dv = (lkf_v4_t *)(void *)d;
+    const lkf_v4_t *av = (const lkf_v4_t *)(const void *)a, *bv = (const lkf_v4_t *)(const void *)b;
+    int v;
+    for (v = 0; v < LKF_NMAX / 4; v++) dv[v] = av[v] - bv[v];
+}
+#else
+static void row_axpy(double *restrict y, double a, const double *restrict x)
+{
+    int j;
+    for (j = 0; j < W; j++) y[j] += a * x[j];
+}
+static void row_scale(double *y, double a)
+{
+    int j;
+    for (j = 0; j < W; j++) y[j] *= a;
+}
+static void row_sub(double *restrict d, const double *a, const double *b)
+{
+    int j;
+    for (j = 0; j < W; j++) d[j] = a[j] - b[j];
+}
+static void row_set(double *restrict y, double a, const double *restrict x)
+{
+    int j;
+    for (j = 0; j < W; j++) y[j] = a * x[j];
+}
+static void row_mul(double *restrict y, const double *a, const double *x)
+{
+    int j;
+    for (j = 0; j < W; j++) y[j] = a[j] * x[j];
+}
+#endif
+#define AXPY(y, a, x) row_axpy((y), (a), (x))
+
+/*
+ * P = F A F' + Q for a sparse F and a symmetric A, with F split into its
+ * diagonal d and its off-diagonal entries N (F = diag(d) + N):
+ *   G = F A      = d .* A (rows scaled) + sum_N v A[c] into G[r]
+ *   P = G F'     = G .* d' (columns scaled) + sum_N v G[., c] into P[., r]
+ * so the common case (a diagonal plus a few couplings, the 7-state model
+ * has 7 + 3) costs a few row operations and no transpose.  Q is packed
+ * (n) and added to the upper triangle, which is then mirrored: P is exactly
+ * symmetric.
+ */
+static void sandwich(const lkf_sparse_t *F, const double *A /* W x W */,
+                     const double *Q, int n, lkf_mat_t G, lkf_mat_t P)
+{
+    double d[W] = {0};
+    int e, i, j, q;
+    for (e = 0; e < F->nnz; e++)
+        if (F->row[e] == F->col[e]) d[F->row[e]] += F->val[e];
+    for (i = 0; i < W; i++) row_set(G[i], d[i], A + W * i);
+    for (e = 0; e < F->nnz; e++)
+        if (F->row[e] != F->col[e]) AXPY(G[F->row[e]], F->val[e], A + W * F->col[e]);
+    for (i = 0; i < W; i++) row_mul(P[i], G[i], d);
+    for (e = 0; e < F->nnz; e++)
+        if (F->row[e] != F->col[e]) {
+            const int r = F->row[e], c = F->col[e];
+            const double v = F->val[e];
+            for (i = 0; i < W; i++) P[i][r] += v * G[i][c];
+        }
+    q = 0;
+    for (i = 0; i < n; i++)
+        for (j = i; j < n; j++) {
+            const double v = P[i][j] + Q[q++];
+            P[i][j] = v;
+            P[j][i] = v;
+        }
+}
+
 lkf_status_t lkf_sparse_add(lkf_sparse_t *F, int row, int col, double v)
 {
     if (!F || row < 0 || col < 0 || row >= LKF_NMAX || col >= LKF_NMAX ||
@@ -73,8 +199,8 @@ static int row_ok(const lkf_row_t *h, int n)
 lkf_status_t lkf_cholesky(double A[LKF_NMAX][LKF_NMAX], int n)
 {
     int i, j, k;
-    /* A = L L' (Cholesky–Banachiewicz, row by row), L in the lower triangle,
-     * the upper triangle zeroed. */
+    /* A = L L' (Cholesky–Banachiewicz, row by row), L in the lower triangle;
+     * the strict upper triangle is left as it was (nothing here reads it). */
     for (i = 0; i < n; i++) {
         double *restrict Li = A[i];
         for (j = 0; j < i; j++) {
@@ -89,7 +215,6 @@ lkf_status_t lkf_cholesky(double A[LKF_NMAX][LKF_NMAX], int n)
             if (!(d > 0.0) || !finite(d)) return LKF_E_NOT_PD;
             Li[i] = sqrt(d);
         }
-        for (j = i + 1; j < n; j++) Li[j] = 0.0;
     }
     return LKF_OK;
 }
@@ -126,47 +251,21 @@ lkf_status_t lkf_init(lkf_t *kf, int n, const double *x0, const double *P0)
 lkf_status_t lkf_predict(lkf_t *kf, const lkf_sparse_t *F, const double *Q,
                          const double *u)
 {
-    double FP[LKF_NMAX][LKF_NMAX];
+    lkf_mat_t G, Pn;
     double xn[LKF_NMAX];
-    int n, i, j, e, q;
+    int n, i, e;
     if (!kf || !F || !Q) return LKF_E_ARG;
     n = kf->n;
     if (!sparse_ok(F, n)) return LKF_E_ARG;
-    for (e = 0; e < F->nnz; e++)
-        if (!finite(F->val[e])) return LKF_E_NONFINITE;
-    for (i = 0; i < LKF_NPACK(n); i++)
-        if (!finite(Q[i])) return LKF_E_NONFINITE;
-    if (u)
-        for (i = 0; i < n; i++)
-            if (!finite(u[i])) return LKF_E_NONFINITE;
-
+    if (!all_finite(F->val, F->nnz) || !all_finite(Q, LKF_NPACK(n)) ||
+        (u && !all_finite(u, n)))
+        return LKF_E_NONFINITE;
     /* xn = F x + u */
-    for (i = 0; i < n; i++) xn[i] = u ? u[i] : 0.0;
+    for (i = 0; i < W; i++) xn[i] = (u && i < n) ? u[i] : 0.0;
     for (e = 0; e < F->nnz; e++) xn[F->row[e]] += F->val[e] * kf->x[F->col[e]];
-
-    /* FP = F P */
-    memset(FP, 0, sizeof FP);
-    for (e = 0; e < F->nnz; e++) {
-        const double v = F->val[e];
-        const double *restrict Pr = kf->P[F->col[e]];
-        double *restrict FPr = FP[F->row[e]];
-        for (j = 0; j < LKF_NMAX; j++) FPr[j] += v * Pr[j];
-    }
-    /* P = (FP) F' + Q, upper triangle: P[i][j] = sum_e FP[i][col_e] F_e, row_e = j */
-    for (i = 0; i < n; i++)
-        for (j = i; j < n; j++) kf->P[i][j] = 0.0;
-    for (e = 0; e < F->nnz; e++) {
-        const int r = F->row[e], c = F->col[e];
-        const double v = F->val[e];
-        for (i = 0; i <= r; i++) kf->P[i][r] += FP[i][c] * v;
-    }
-    q = 0;
-    for (i = 0; i < n; i++)
-        for (j = i; j < n; j++) {
-            kf->P[i][j] += Q[q++];
-            kf->P[j][i] = kf->P[i][j];
-        }
-    for (i = 0; i < n; i++) kf->x[i] = xn[i];
+    sandwich(F, &kf->P[0][0], Q, n, G, Pn);
+    memcpy(kf->P, Pn, sizeof Pn);
+    memcpy(kf->x, xn, sizeof xn);
     return LKF_OK;
 }
 
@@ -183,34 +282,34 @@ lkf_status_t lkf_predict(lkf_t *kf, const lkf_sparse_t *F, const double *Q,
 static void joseph_scalar(lkf_t *kf, const lkf_row_t *h, double nu, double r,
                           double S)
 {
-    double s[LKF_NMAX], K[LKF_NMAX], t[LKF_NMAX];
-    double M[LKF_NMAX][LKF_NMAX];
-    const int n = kf->n;
+    double s[W] = {0}, K[W], t[W];
+    lkf_mat_t M;
     const double iS = 1.0 / S;
     int i, j, e;
     /* s = P h' = sum_e h_e P[idx_e][.] (P symmetric: rows, not columns) */
-    for (j = 0; j < LKF_NMAX; j++) s[j] = 0.0;
+    for (e = 0; e < h->nnz; e++) AXPY(s, h->val[e], kf->P[h->idx[e]]);
+    for (j = 0; j < W; j++) K[j] = s[j] * iS;
+    /* M = P - K s' */
+    for (i = 0; i < W; i++) {
+        memcpy(M[i], kf->P[i], sizeof M[i]);
+        AXPY(M[i], -K[i], s);
+    }
+    /* t = M h' */
+    for (i = 0; i < W; i++) t[i] = 0.0;
     for (e = 0; e < h->nnz; e++) {
         const double v = h->val[e];
-        const double *Pr = kf->P[h->idx[e]];
-        for (j = 0; j < LKF_NMAX; j++) s[j] += v * Pr[j];
+        const int c = h->idx[e];
+        for (i = 0; i < W; i++) t[i] += M[i][c] * v;
     }
-    for (j = 0; j < LKF_NMAX; j++) K[j] = s[j] * iS;
-    for (i = 0; i < n; i++)
-        for (j = 0; j < LKF_NMAX; j++) M[i][j] = kf->P[i][j] - K[i] * s[j];
-    for (i = 0; i < n; i++) {
-        double a = 0.0;
-        for (e = 0; e < h->nnz; e++) a += M[i][h->idx[e]] * h->val[e];
-        t[i] = a;
-    }
-    for (i = 0; i < n; i++) {
-        const double ti = t[i], rKi = r * K[i];
-        for (j = 0; j < LKF_NMAX; j++) kf->P[i][j] = M[i][j] - ti * K[j] + rKi * K[j];
+    /* P = M - t K' + r K K' */
+    for (i = 0; i < W; i++) {
+        memcpy(kf->P[i], M[i], sizeof M[i]);
+        AXPY(kf->P[i], r * K[i] - t[i], K);
         kf->x[i] += K[i] * nu;
     }
-    /* exact symmetry: mirror the upper triangle */
-    for (i = 0; i < n; i++)
-        for (j = i + 1; j < n; j++) kf->P[j][i] = kf->P[i][j];
+    /* exact symmetry: mirror the lower triangle */
+    for (i = 0; i < W; i++)
+        for (j = 0; j < i; j++) kf->P[j][i] = kf->P[i][j];
 }
 
 static double row_dot(const lkf_row_t *h, const double *x)
@@ -378,32 +477,32 @@ lkf_status_t lkf_add_cov(lkf_t *kf, const double *Qp)
 static void pack(uint8_t *rec, int n, const double *x,
                  const double *P /* LKF_NMAX x LKF_NMAX */, const void *user, size_t ub)
 {
-    uint8_t *p = rec;
-    int i;
-    memcpy(p, x, 8u * (size_t)n);
-    p += 8u * (size_t)n;
-    for (i = 0; i < n; i++) {
-        memcpy(p, P + i * LKF_NMAX + i, 8u * (size_t)(n - i));
-        p += 8u * (size_t)(n - i);
-    }
+    double buf[LKF_NMAX + LKF_NPACK(LKF_NMAX)];
+    int i, j, q = n;
+    for (i = 0; i < n; i++) buf[i] = x[i];
+    for (i = 0; i < n; i++)
+        for (j = i; j < n; j++) buf[q++] = P[i * LKF_NMAX + j];
+    memcpy(rec, buf, 8u * (size_t)q);
     if (ub) {
-        if (user) memcpy(p, user, ub);
-        else memset(p, 0, ub);
+        if (user) memcpy(rec + 8u * (size_t)q, user, ub);
+        else memset(rec + 8u * (size_t)q, 0, ub);
     }
 }
 
+/* x (LKF_NMAX, zero-padded) and P (full, zero-padded) from a record */
 static void unpack(const uint8_t *rec, int n, double *x,
-                   double P[LKF_NMAX][LKF_NMAX])
+                   double P[LKF_NMAX][LKF_NMAX], int clear)
 {
-    const uint8_t *p = rec;
-    int i, j;
-    memcpy(x, p, 8u * (size_t)n);
-    p += 8u * (size_t)n;
-    for (i = 0; i < n; i++) {
-        memcpy(&P[i][i], p, 8u * (size_t)(n - i));
-        p += 8u * (size_t)(n - i);
-        for (j = i + 1; j < n; j++) P[j][i] = P[i][j];
-    }
+    double buf[LKF_NMAX + LKF_NPACK(LKF_NMAX)];
+    int i, j, q = n;
+    memcpy(buf, rec, 8u * (size_t)(n + LKF_NPACK(n)));
+    if (clear) memset(P, 0, sizeof(lkf_mat_t));
+    for (i = 0; i < LKF_NMAX; i++) x[i] = i < n ? buf[i] : 0.0;
+    for (i = 0; i < n; i++)
+        for (j = i; j < n; j++) {
+            P[i][j] = buf[q];
+            P[j][i] = buf[q++];
+        }
 }
 
 lkf_status_t lkf_store(const lkf_t *kf, const lkf_storage_t *st, uint64_t k,
@@ -430,7 +529,7 @@ lkf_status_t lkf_load(const lkf_storage_t *st, int n, size_t user_bytes,
         return LKF_E_ARG;
     size = lkf_record_size(n, user_bytes);
     if (st->read(st->ctx, k, rec, size) != 0) return LKF_E_STORAGE;
-    unpack(rec, n, xm, Pm);
+    unpack(rec, n, xm, Pm, 1);
     if (x)
         for (i = 0; i < n; i++) x[i] = xm[i];
     if (P)
@@ -447,7 +546,7 @@ lkf_status_t lkf_load(const lkf_storage_t *st, int n, size_t user_bytes,
  *     x_s = x_f + C (x_s1 - x_p)
  *     P_s = P_f + C (P_s1 - P_p) C'
  * The sparse F makes F P_f cheap; the solve and the two products with C are
- * dense (about 4 n^3 / 3 multiply-adds, the bulk of the pass).
+ * dense: all full-width row operations (see the padding note above).
  */
 lkf_status_t lkf_smooth(lkf_rts_t *ws, const lkf_storage_t *st, int n,
                         size_t user_bytes, uint64_t nrec,
@@ -455,122 +554,79 @@ lkf_status_t lkf_smooth(lkf_rts_t *ws, const lkf_storage_t *st, int n,
 {
     lkf_sparse_t F;
     double Q[LKF_NPACK(LKF_NMAX)], u[LKF_NMAX];
-    double xf[LKF_NMAX], xp[LKF_NMAX], dx[LKF_NMAX];
-    double (*Pf)[LKF_NMAX] = ws ? ws->Pf : NULL;
+    double xf[W], xp[W], dx[W], inv[W];
     size_t size;
     uint64_t k;
-    int i, j, e, q;
+    int i, j, m, e;
     if (!ws || !st || !st->read || !st->write || !transition || n < 1 ||
         n > LKF_NMAX || user_bytes > LKF_USER_MAX)
         return LKF_E_ARG;
     if (nrec == 0) return LKF_OK;
     size = lkf_record_size(n, user_bytes);
-    memset(ws, 0, sizeof *ws);           /* zero padding beyond n (see below) */
+    memset(ws, 0, sizeof *ws);
 
     if (st->read(st->ctx, nrec - 1, ws->rec, size) != 0) return LKF_E_STORAGE;
-    unpack(ws->rec, n, ws->xs, ws->Ps);
+    unpack(ws->rec, n, ws->xs, ws->Ps, 0);
     memcpy(ws->user_next, ws->rec + size - user_bytes, user_bytes);
 
     for (k = nrec - 1; k-- > 0;) {
-        double (*FP)[LKF_NMAX] = ws->FP, (*L)[LKF_NMAX] = ws->Pp;
-        double (*D)[LKF_NMAX] = ws->D, (*E)[LKF_NMAX] = ws->E, inv[LKF_NMAX];
+        double (*FP)[W] = ws->FP, (*L)[W] = ws->Pp, (*D)[W] = ws->D, (*E)[W] = ws->E;
+        double (*Pf)[W] = ws->Pf;
         if (st->read(st->ctx, k, ws->rec, size) != 0) return LKF_E_STORAGE;
-        unpack(ws->rec, n, xf, Pf);
+        unpack(ws->rec, n, xf, Pf, 0);   /* padding of Pf stays 0 */
 
         F.nnz = 0;
         memset(Q, 0, sizeof Q);
         memset(u, 0, sizeof u);
         if (transition(ctx, ws->user_next, &F, Q, u) != 0) return LKF_E_CALLBACK;
-        if (!sparse_ok(&F, n)) return LKF_E_CALLBACK;
-        for (e = 0; e < F.nnz; e++)
-            if (!finite(F.val[e])) return LKF_E_CALLBACK;
+        if (!sparse_ok(&F, n) || !all_finite(F.val, F.nnz) ||
+            !all_finite(Q, LKF_NPACK(n)) || !all_finite(u, n))
+            return LKF_E_CALLBACK;
 
-        /* x_p = F x_f + u;  FP = F P_f (row operations over the padded
-         * width LKF_NMAX: columns >= n of every matrix here stay zero) */
-        for (i = 0; i < n; i++) xp[i] = u[i];
-        memset(FP, 0, sizeof ws->FP);
-        for (e = 0; e < F.nnz; e++) {
-            const int r = F.row[e], c = F.col[e];
-            const double v = F.val[e];
-            double *restrict fr = FP[r];
-            const double *restrict pr = Pf[c];
-            xp[r] += v * xf[c];
-            for (j = 0; j < LKF_NMAX; j++) fr[j] += v * pr[j];
-        }
-        /* P_p = FP F' + Q (upper, mirrored); D = P_s1 - P_p */
-        for (i = 0; i < n; i++)
-            for (j = i; j < n; j++) L[i][j] = 0.0;
-        for (e = 0; e < F.nnz; e++) {
-            const int r = F.row[e], c = F.col[e];
-            const double v = F.val[e];
-            for (i = 0; i <= r; i++) L[i][r] += FP[i][c] * v;
-        }
-        q = 0;
-        for (i = 0; i < n; i++)
-            for (j = i; j < n; j++) {
-                L[i][j] += Q[q++];
-                L[j][i] = L[i][j];
-                D[i][j] = ws->Ps[i][j] - L[i][j];
-                D[j][i] = D[i][j];
-            }
-        /* C' = P_p^-1 FP: P_p = L L' (Cholesky in place), then the two
-         * triangular solves, all right-hand sides at once, row by row */
-        if (lkf_cholesky(L, n) != LKF_OK) return LKF_E_NOT_PD;
-        for (i = 0; i < n; i++) inv[i] = 1.0 / L[i][i];
-        for (i = 0; i < n; i++) {
-            double acc[LKF_NMAX];
-            int m;
+        /* x_p = F x_f + u;  FP = F P_f;  P_p = FP F' + Q (in L) */
+        for (i = 0; i < W; i++) xp[i] = i < n ? u[i] : 0.0;
+        for (e = 0; e < F.nnz; e++) xp[F.row[e]] += F.val[e] * xf[F.col[e]];
+        sandwich(&F, &Pf[0][0], Q, n, FP, L);
+        /* D = P_s1 - P_p */
+        for (i = 0; i < W; i++) row_sub(D[i], ws->Ps[i], L[i]);
+        /* P_p = L L' (padding: identity, so the padded solution stays 0) */
+        for (i = n; i < W; i++) L[i][i] = 1.0;
+        if (lkf_cholesky(L, W) != LKF_OK) return LKF_E_NOT_PD;
+        for (i = 0; i < W; i++) inv[i] = 1.0 / L[i][i];
+        /* C' = P_p^-1 FP: L Y = FP, then L' C' = Y, row by row */
+        for (i = 0; i < W; i++) {
+            double acc[W];
             memcpy(acc, FP[i], sizeof acc);
-            for (m = 0; m < i; m++) {
-                const double l = L[i][m];
-                const double *restrict y = FP[m];
-                for (j = 0; j < LKF_NMAX; j++) acc[j] -= l * y[j];
-            }
-            for (j = 0; j < LKF_NMAX; j++) FP[i][j] = acc[j] * inv[i];
+            for (m = 0; m < i; m++) AXPY(acc, -L[i][m], FP[m]);
+            row_scale(acc, inv[i]);
+            memcpy(FP[i], acc, sizeof acc);
         }
-        for (i = n; i-- > 0;) {
-            double acc[LKF_NMAX];
-            int m;
+        for (i = W; i-- > 0;) {
+            double acc[W];
             memcpy(acc, FP[i], sizeof acc);
-            for (m = i + 1; m < n; m++) {
-                const double l = L[m][i];
-                const double *y = FP[m];
-                for (j = 0; j < LKF_NMAX; j++) acc[j] -= l * y[j];
-            }
-            for (j = 0; j < LKF_NMAX; j++) FP[i][j] = acc[j] * inv[i];
+            for (m = i + 1; m < W; m++) AXPY(acc, -L[m][i], FP[m]);
+            row_scale(acc, inv[i]);
+            memcpy(FP[i], acc, sizeof acc);
         }
-        /* FP now holds C' (FP[m][i] = C[i][m]).
+        /* FP holds C' (FP[m][i] = C[i][m]).
          * x_s = x_f + C (x_s1 - x_p) = x_f + sum_m dx_m C'[m][.] */
-        for (i = 0; i < n; i++) dx[i] = ws->xs[i] - xp[i];
-        for (j = 0; j < LKF_NMAX; j++) ws->xs[j] = j < n ? xf[j] : 0.0;
-        for (i = 0; i < n; i++) {
-            const double d = dx[i];
-            for (j = 0; j < LKF_NMAX; j++) ws->xs[j] += d * FP[i][j];
-        }
-        /* E = D C';  P_s = P_f + C E, rows, then mirrored (exact symmetry) */
-        for (i = 0; i < n; i++) {
-            double acc[LKF_NMAX] = {0};
-            int m;
-            for (m = 0; m < n; m++) {
-                const double d = D[i][m];
-                const double *f = FP[m];
-                for (j = 0; j < LKF_NMAX; j++) acc[j] += d * f[j];
-            }
+        for (i = 0; i < W; i++) dx[i] = ws->xs[i] - xp[i];
+        memcpy(ws->xs, xf, sizeof xf);
+        for (m = 0; m < W; m++) AXPY(ws->xs, dx[m], FP[m]);
+        /* E = D C';  P_s = P_f + C E (rows), then mirrored: exact symmetry */
+        for (i = 0; i < W; i++) {
+            double acc[W] = {0};
+            for (m = 0; m < W; m++) AXPY(acc, D[i][m], FP[m]);
             memcpy(E[i], acc, sizeof acc);
         }
-        for (i = 0; i < n; i++) {
-            double acc[LKF_NMAX];
-            int m;
+        for (i = 0; i < W; i++) {
+            double acc[W];
             memcpy(acc, Pf[i], sizeof acc);
-            for (m = 0; m < n; m++) {
-                const double c = FP[m][i];
-                const double *e2 = E[m];
-                for (j = 0; j < LKF_NMAX; j++) acc[j] += c * e2[j];
-            }
+            for (m = 0; m < W; m++) AXPY(acc, FP[m][i], E[m]);
             memcpy(ws->Ps[i], acc, sizeof acc);
         }
-        for (i = 0; i < n; i++)
-            for (j = i + 1; j < n; j++) ws->Ps[j][i] = ws->Ps[i][j];
+        for (i = 0; i < W; i++)
+            for (j = 0; j < i; j++) ws->Ps[j][i] = ws->Ps[i][j];
         /* Rewrite record k with the smoothed estimate, keeping its user bytes. */
         memcpy(ws->user_next, ws->rec + size - user_bytes, user_bytes);
         pack(ws->rec, n, ws->xs, &ws->Ps[0][0], ws->user_next, user_bytes);

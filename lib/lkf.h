@@ -224,7 +224,8 @@ lkf_status_t lkf_smooth(lkf_rts_t *ws, const lkf_storage_t *st, int n,
                         size_t user_bytes, uint64_t nrec,
                         lkf_transition_fn transition, void *ctx);
 
-/* Cholesky factor of an n x n SPD matrix (lower, in place, upper zeroed). */
+/* Cholesky factor of an n x n SPD matrix: L in the lower triangle, in
+ * place; the strict upper triangle is left unchanged. */
 lkf_status_t lkf_cholesky(double A[LKF_NMAX][LKF_NMAX], int n);
 
 #ifdef __cplusplus

@@ -124,7 +124,7 @@ static void filter_recovers_after_a_run_of_rejections(void **st)
     tc.duration = 1200; tc.jump_time = 600; tc.jump_north = 60;   /* fixes jump 60 m and stay */
     run(&tc, &cfg);
     assert_true(recovered);
-    assert_int_equal(NAV.count.fixes_rejected, (uint64_t)(cfg.gate_reset - 1));
+    assert_int_equal(NAV.count.fixes_rejected, (uint64_t)cfg.gate_reset);
     /* at the end the filter follows the (jumped) fixes again */
     k = NF - 1;
     assert_true(fabs(FILT[k].north - (TRN[k] + 60)) < 5.0);

@@ -1,0 +1,79 @@
+#define _POSIX_C_SOURCE 200809L
+/*
+ * bench_core.c — the core benchmark problem of the core issue, run through
+ * the public navigator API with the file storage backend:
+ * 0.1 s epochs, per epoch one attitude, one DVL and one compass sample (a
+ * heading update every epoch), a position fix every 10th epoch; constant
+ * velocity; then aidnav_finish + aidnav_smooth (RTS with smoothed
+ * covariances) with the solutions consumed by a callback.
+ *
+ * usage: bench_core EPOCHS STORAGE_FILE    prints one JSON line
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <sys/resource.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "aidnav.h"
+#include "aidnav_store_file.h"
+
+static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec; }
+static uint64_t rs = 0x2545F4914F6CDD1Dull;
+static double nrand(void)
+{
+    /* sum of 4 uniforms, scaled: cheap, deterministic, unit variance */
+    double s = 0; int i;
+    for (i = 0; i < 4; i++) { rs ^= rs << 13; rs ^= rs >> 7; rs ^= rs << 17; s += (double)(rs >> 11) / 9007199254740992.0; }
+    return (s - 2.0) * 1.7320508075688772;
+}
+static double sink;
+static int consume(void *ctx, const aidnav_solution_t *s) { (void)ctx; sink += s->north + s->sigma_north; return 0; }
+
+int main(int argc, char **argv)
+{
+    static aidnav_t nav;
+    static aidnav_file_t fs;
+    aidnav_config_t cfg; aidnav_file_header_t h = {0}; lkf_storage_t st;
+    long n, k; double t0, t1, t2; struct rusage ru; long size;
+    const double lat0 = 1.1, lon0 = 0.18, RM = 6.36e6, RN = 6.39e6, v = 2.0, psi = 0.7854;
+    if (argc != 3) { fprintf(stderr, "usage: bench_core EPOCHS STORAGE_FILE\n"); return 2; }
+    n = atol(argv[1]);
+    aidnav_config_default(&cfg);
+    h.record_size = AIDNAV_RECORD_SIZE; h.n = NAV7_N; h.user_bytes = AIDNAV_USER_BYTES; h.config_hash = aidnav_config_hash(&cfg);
+    if (aidnav_file_create(&fs, argv[2], &h) != 0) { fprintf(stderr, "%s\n", aidnav_file_error(&fs)); return 1; }
+    st = aidnav_file_storage(&fs);
+    aidnav_init(&nav, &cfg, &st);
+    t0 = now();
+    for (k = 0; k < n; k++) {
+        const int64_t ut = 1780300800000000LL + k * 100000LL;
+        const double tt = (double)k * 0.1;
+        aidnav_attitude_t a = {ut, 0.001 * nrand(), 0.001 * nrand(), {0, 0, 7e-5}};
+        aidnav_dvl_t d = {ut, {v + 0.015 * nrand(), 0.015 * nrand(), 0.015 * nrand()}, 1};
+        aidnav_heading_t hd = {ut, psi + 0.0175 * nrand()};
+        aidnav_attitude(&nav, &a);
+        aidnav_dvl(&nav, &d);
+        aidnav_heading(&nav, &hd);
+        if (k % 10 == 0) {
+            aidnav_fix_t f = {ut, lat0 + (v * tt * cos(psi) + 1.5 * nrand()) / RM,
+                              lon0 + (v * tt * sin(psi) + 1.5 * nrand()) / (RN * cos(lat0)), 100, 150, 0, 0};
+            aidnav_fix(&nav, &f, NULL);
+        }
+    }
+    aidnav_finish(&nav);
+    t1 = now();
+    if (aidnav_smooth(&nav, consume, NULL) != AIDNAV_OK) { fprintf(stderr, "smooth failed: %s\n", aidnav_file_error(&fs)); return 1; }
+    t2 = now();
+    aidnav_file_close(&fs);
+    getrusage(RUSAGE_SELF, &ru);
+    {
+        FILE *f = fopen(argv[2], "rb"); fseek(f, 0, SEEK_END); size = ftell(f); fclose(f);
+    }
+    printf("{\"epochs\": %ld, \"records\": %llu, \"forward_s\": %.4f, \"smooth_s\": %.4f, \"epochs_per_s\": %.1f, "
+           "\"storage_bytes\": %ld, \"storage_bytes_per_epoch\": %.2f, \"peak_rss_kb\": %ld, \"fixes_used\": %llu, \"sink\": %g}\n",
+           n, (unsigned long long)aidnav_record_count(&nav), t1 - t0, t2 - t1, (double)n / (t2 - t0),
+           size, (double)(size - (long)AIDNAV_FILE_HEADER_SIZE) / (double)n, ru.ru_maxrss,
+           (unsigned long long)nav.count.fixes_used, sink);
+    return 0;
+}
