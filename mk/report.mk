@@ -42,3 +42,10 @@ demo: deps all
 montecarlo: $(REPORT_BINS)
 	$(BUILD)/bin/aidnav-montecarlo --scenario paper --runs 100 --out $(BUILD)/montecarlo/paper
 HELP_LINES += "make~montecarlo~~~~~~100~seeds~of~the~paper~run:~consistency~table~and~plot~(build/montecarlo/paper)"
+
+# Refresh the README's figure from the demo (docs/img/demo-heading.png; review the diff).
+.PHONY: demo-figure
+demo-figure: demo
+	@mkdir -p docs/img
+	cp $(DEMO_DIR)/report/fig6_heading.png docs/img/demo-heading.png
+HELP_LINES += "make~demo-figure~~~~~copy~the~demo's~heading~figure~to~docs/img/demo-heading.png~(README)"

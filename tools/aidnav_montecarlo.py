@@ -201,12 +201,20 @@ def aggregate(results, n_runs):
             scale = math.degrees(1) if ax == "heading" else 1.0
             unit = "deg" if ax == "heading" else "m"
             mean_nees = float(z2_run_mean.mean())
+            # sampling spread: the runs are independent, the epochs of one run are not
+            # (colored errors with time constants of 600-3600 s), so the standard
+            # error comes from the per-run values
+            f_run = np.mean(np.abs(E) <= S, axis=1)
+            z_run = z2.mean(axis=1)
+            sem = lambda v: float(np.std(v, ddof=1) / math.sqrt(len(v))) if len(v) > 1 else None
             so[ax] = {f"rms_error_{unit}": float(np.sqrt(np.mean(E ** 2))) * scale,
                       f"rms_sigma_{unit}": float(np.sqrt(np.mean(S ** 2))) * scale,
                       f"mean_sigma_{unit}": float(np.mean(S)) * scale,
                       f"mean_error_{unit}": float(np.mean(E)) * scale,
                       "within_1sigma": float(np.mean(np.abs(E) <= S)),
+                      "within_1sigma_se": sem(f_run),
                       "mean_nees": mean_nees,
+                      "mean_nees_se": sem(z_run),
                       "nees_band_95": [lo, hi],
                       "mean_nees_in_band": bool(lo <= mean_nees <= hi),
                       "epochs_nees_in_band": float(np.mean((z2_run_mean >= lo) & (z2_run_mean <= hi))),
@@ -222,7 +230,9 @@ def aggregate(results, n_runs):
 def table(name, core_stats, n_runs, header):
     lo, hi = chi2_band(n_runs)
     lines = [header, "",
-             "| core | solution | axis | RMS error | RMS sigma | within 1 sigma | mean NEES | "
+             "s.e.: standard error from the spread between runs (the epochs of one run are "
+             "correlated); the NEES band is that of one epoch's run average.", "",
+             "| core | solution | axis | RMS error | RMS sigma | within 1 sigma (± s.e.) | mean NEES (± s.e.) | "
              f"NEES 95 % band | epochs in band |",
              "|---|---|---|---:|---:|---:|---:|---|---:|"]
     for core, st in core_stats.items():
@@ -231,8 +241,8 @@ def table(name, core_stats, n_runs, header):
                 s = st[sol][ax]
                 u = "deg" if ax == "heading" else "m"
                 lines.append(f"| {core} | {sol} | {ax} | {s[f'rms_error_{u}']:.3f} {u} | "
-                             f"{s[f'rms_sigma_{u}']:.3f} {u} | {s['within_1sigma']:.3f} | "
-                             f"{s['mean_nees']:.3f} | [{lo:.2f}, {hi:.2f}] "
+                             f"{s[f'rms_sigma_{u}']:.3f} {u} | {s['within_1sigma']:.3f} ± {s['within_1sigma_se'] or 0:.3f} | "
+                             f"{s['mean_nees']:.3f} ± {s['mean_nees_se'] or 0:.3f} | [{lo:.2f}, {hi:.2f}] "
                              f"{'in' if s['mean_nees_in_band'] else 'OUT'} | "
                              f"{s['epochs_nees_in_band']:.2f} |")
     return "\n".join(lines)

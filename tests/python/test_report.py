@@ -31,7 +31,15 @@ import aidnav_navlog as nl  # noqa: E402
 import lcm  # noqa: E402
 
 SEED = 1                 # the demo's seed
-MC_RUNS = 20
+# Monte Carlo size: the acceptance band [0.60, 0.76] is +-0.08 around 0.68, and
+# the within-1-sigma fraction of one 1600-s run spreads by 0.25-0.33 (standard
+# deviation, measured) between runs (colored fix error with T = 600 s: only a
+# few independent samples per run), so its standard error is 0.25-0.33 /
+# sqrt(N): 0.06-0.07 for 20 runs (the band is then only 1.1-1.4 standard
+# errors wide and a consistent filter fails it by chance: seeds 1-20 give
+# 0.595 filtered north and 0.771 smoothed east), 0.025-0.033 for 100 runs
+# (about 3 standard errors).  100 runs take about 2 minutes on 2 cores.
+MC_RUNS = 100
 FIGS_ALWAYS = ["fig4_trajectory.png", "fig5_position_sigma.png", "fig6_heading.png",
                "fig7_heading_sigma.png", "sensor_errors.png", "residuals.png"]
 FIGS_TRUTH = ["errors_position.png", "errors_heading.png"]
@@ -290,7 +298,7 @@ def test_montecarlo_failing_run_is_one_line_exit_1(tmp_path):
 
 
 # ---------------------------------------------------------------------------
-# Monte Carlo acceptance: 20 seeds of the paper run on the C core
+# Monte Carlo acceptance: MC_RUNS seeds of the paper run (>= 20, see MC_RUNS)
 # ---------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def mc(tmp_path_factory):
@@ -309,7 +317,9 @@ def test_montecarlo_writes_table_plot_and_json(mc):
     if "oracle" not in s["cores"]:
         assert "not wired" in s["note"] and "not wired" in out
     lo, hi = s["nees_band_95"]
-    assert (lo, hi) == pytest.approx((9.591 / 20, 34.170 / 20), abs=1e-3)   # chi2(20) 2.5 %, 97.5 %
+    assert (lo, hi) == pytest.approx((74.222 / 100, 129.561 / 100), abs=1e-4)   # chi2(100) 2.5 %, 97.5 %
+    for ax in ("north", "east", "heading"):
+        assert 0 < s["stats"]["c"]["smoothed"][ax]["within_1sigma_se"] < 0.05
 
 
 @pytest.mark.parametrize("solution", ["filtered", "smoothed"])
