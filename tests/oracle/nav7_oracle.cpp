@@ -54,6 +54,7 @@ void default_config(aidnav_config_t *cfg) {
     cfg->fix_timeout = 0.0;
     cfg->attitude_timeout = 0.0;
     cfg->use_origin = 0;
+    cfg->second_order = 1;   /* §5 second-order compass term, §9 default */
 }
 
 double g_fn(double x) {
@@ -233,18 +234,29 @@ Status Oracle::open_step(int64_t t, uint32_t flag) {
     }
     if (hist_.size() == max_steps_) return OR_E_FULL;
     const double dt = static_cast<double>(t - last.utime) * 1e-6;
-    Vec2 dp = p_dr_ - p_dr_step_;
+    /* §5 second-order compass term: the DR increment of the step is scaled
+     * by 1 - E[c^2]/2, E[c^2] = c_hat^2 + P_cc + sigma_cw^2 at the start of
+     * the step; the scaled increment is the one the model uses (in the
+     * computed position and in the step's mean velocity). */
+    double scale = 1.0;
+    if (cfg_.second_order) {
+        const double c = last.x(4), sw = cfg_.model.compass_white_sigma;
+        scale = 1.0 - 0.5 * (c * c + last.P(4, 4) + sw * sw);
+    }
+    Vec2 dp = (p_dr_ - p_dr_step_) * scale;
     double dpsi = psi_g_ - psi_g_step_;
     if (opt_.float_increments) {
-        dp(0) = static_cast<double>(static_cast<float>(dp(0)));
-        dp(1) = static_cast<double>(static_cast<float>(dp(1)));
-        dpsi = static_cast<double>(static_cast<float>(dpsi));
-        p_use_ += dp;
-        psi_use_ += dpsi;
-    } else {
-        p_use_ = p_dr_;
-        psi_use_ = psi_g_;
+        /* float32 with the rounding residue carried to the next step */
+        const Vec2 t2 = dp + carry_p_;
+        const double t3 = dpsi + carry_psi_;
+        dp(0) = static_cast<double>(static_cast<float>(t2(0)));
+        dp(1) = static_cast<double>(static_cast<float>(t2(1)));
+        dpsi = static_cast<double>(static_cast<float>(t3));
+        carry_p_ = t2 - dp;
+        carry_psi_ = t3 - dpsi;
     }
+    p_use_ += dp;
+    psi_use_ += dpsi;
     p_dr_step_ = p_dr_;
     psi_g_step_ = psi_g_;
     const Vec2 v = dp / dt;   /* the step's mean DR velocity */

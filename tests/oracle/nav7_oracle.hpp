@@ -185,6 +185,8 @@ private:
      * steps unless float_increments) */
     Vec2 p_use_ = Vec2::Zero();
     double psi_use_ = 0;
+    Vec2 carry_p_ = Vec2::Zero();
+    double carry_psi_ = 0;
     double nolock_acc_ = 0;
     int consecutive_rej_ = 0;
 };

@@ -687,10 +687,37 @@ static void test_core_propagate_only_step_from_zero_error_is_dead_reckoning() {
     const Solution so = o.solution(o.steps() - 1);
     std::printf("    after one propagate-only step of %.1f s at 2 m/s north: p_DR %.9f m, C estimate %.9f m "
                 "(ratio %.9f), oracle %.9f m\n", s.utime * 1e-6 - 1.0, dr.north, s.north, s.north / dr.north, so.north);
-    EXPECT(std::fabs(so.north - dr.north) <= 1e-12, "oracle %.12f vs p_DR %.12f", so.north, dr.north);
-    EXPECT(std::fabs(s.north - dr.north) <= 1.2e-7,
-           "C core estimate %.9f m after a propagate-only step from zero error, p_DR %.9f m (ratio %.9f)", s.north,
-           dr.north, s.north / dr.north);
+    /* MODEL.md §5: from a zero error state the estimate is the DR increment
+     * scaled by the second-order compass term 1 - E[c^2]/2, where at the
+     * initial covariance E[c^2] = P0[c_psi,c_psi] + sigma_cw^2 = sigma_cc^2 +
+     * sigma_cw^2 (c_hat = 0); with second_order = 0 it is p_DR itself. */
+    const double e2 = c.model.compass_colored_sigma * c.model.compass_colored_sigma +
+                      c.model.compass_white_sigma * c.model.compass_white_sigma;
+    const double expect = dr.north * (1.0 - 0.5 * e2);
+    EXPECT(std::fabs(so.north - expect) <= 1e-12, "oracle %.12f vs p_DR (1 - E[c^2]/2) %.12f", so.north, expect);
+    EXPECT(std::fabs(s.north - expect) <= 1.2e-7,
+           "C core estimate %.9f m after a propagate-only step from zero error, expected %.9f m", s.north, expect);
+    {
+        /* the same without the second-order term: the estimate is p_DR */
+        aidnav_config_t c0 = c;
+        c0.second_order = 0;
+        Oracle o0(c0, 64);
+        for (int n = 0; n <= 11; ++n) {
+            const int64_t t = 1000000 + n * 100000;
+            aidnav_attitude_t a = {t, 0.0, 0.0, {Om * std::cos(L), 0.0, -Om * std::sin(L)}};
+            aidnav_dvl_t d = {t, {2.0, 0.0, 0.0}, 1};
+            o0.attitude(a);
+            o0.dvl(d);
+            if (n == 0) {
+                aidnav_heading_t h = {t, 0.0};
+                aidnav_fix_t f = {t, L, 5.0 * kDeg, 0.0, 100.0, 0.0, 0.0};
+                o0.heading(h);
+                o0.fix(f, nullptr);
+            }
+        }
+        const Solution s0 = o0.solution(o0.steps() - 1);
+        EXPECT(std::fabs(s0.north - dr.north) <= 1e-12, "oracle without the term %.12f vs p_DR %.12f", s0.north, dr.north);
+    }
 }
 
 static void test_oracle_defaults_equal_aidnav_config_default() {
