@@ -404,7 +404,7 @@ static void sample_advance(aidnav_t *nav, int sensor, int64_t t, int step)
 
 /* ---- samples ------------------------------------------------------------ */
 
-aidnav_status_t aidnav_attitude(aidnav_t *nav, const aidnav_attitude_t *s)
+aidnav_status_t aidnav_attitude(aidnav_t *nav, const aidnav_attitude_in_t *s)
 {
     aidnav_status_t st;
     int step, i;
@@ -429,7 +429,7 @@ aidnav_status_t aidnav_attitude(aidnav_t *nav, const aidnav_attitude_t *s)
     return AIDNAV_OK;
 }
 
-aidnav_status_t aidnav_dvl(aidnav_t *nav, const aidnav_dvl_t *s)
+aidnav_status_t aidnav_dvl(aidnav_t *nav, const aidnav_dvl_in_t *s)
 {
     aidnav_status_t st;
     const double *r;
@@ -457,7 +457,7 @@ aidnav_status_t aidnav_dvl(aidnav_t *nav, const aidnav_dvl_t *s)
     return AIDNAV_OK;
 }
 
-aidnav_status_t aidnav_depth(aidnav_t *nav, const aidnav_depth_t *s)
+aidnav_status_t aidnav_depth(aidnav_t *nav, const aidnav_depth_in_t *s)
 {
     aidnav_status_t st;
     int step;
@@ -472,7 +472,7 @@ aidnav_status_t aidnav_depth(aidnav_t *nav, const aidnav_depth_t *s)
     return AIDNAV_OK;
 }
 
-aidnav_status_t aidnav_heading(aidnav_t *nav, const aidnav_heading_t *s)
+aidnav_status_t aidnav_heading(aidnav_t *nav, const aidnav_heading_in_t *s)
 {
     aidnav_status_t st;
     lkf_row_t h;
@@ -502,7 +502,7 @@ aidnav_status_t aidnav_heading(aidnav_t *nav, const aidnav_heading_t *s)
 }
 
 /* The fix's reference-point position in local metres and its white sigmas. */
-static void fix_local(const aidnav_t *nav, const aidnav_fix_t *s, double lat0,
+static void fix_local(const aidnav_t *nav, const aidnav_fix_in_t *s, double lat0,
                       double lon0, double RM0, double RN0, double p[2], double sw[2])
 {
     double R[3][3], slant, sig;
@@ -523,7 +523,7 @@ static void fix_local(const aidnav_t *nav, const aidnav_fix_t *s, double lat0,
     sw[1] = s->sigma_east > 0.0 ? s->sigma_east : sig;
 }
 
-static aidnav_status_t initialise(aidnav_t *nav, const aidnav_fix_t *s,
+static aidnav_status_t initialise(aidnav_t *nav, const aidnav_fix_in_t *s,
                                   aidnav_fix_result_t *res)
 {
     double lat0 = s->latitude, lon0 = s->longitude, RM0, RN0, p[2], sw[2];
@@ -561,7 +561,7 @@ static aidnav_status_t initialise(aidnav_t *nav, const aidnav_fix_t *s,
     return AIDNAV_OK;
 }
 
-aidnav_status_t aidnav_fix(aidnav_t *nav, const aidnav_fix_t *s,
+aidnav_status_t aidnav_fix(aidnav_t *nav, const aidnav_fix_in_t *s,
                            aidnav_fix_result_t *res)
 {
     aidnav_fix_result_t r;

@@ -115,23 +115,23 @@ typedef struct {
     double roll;                   /* rad, Euler ZYX, |roll| < pi */
     double pitch;                  /* rad, |pitch| < pi/2 - 0.01 */
     double rate[3];                /* rad/s, body rate relative inertial space */
-} aidnav_attitude_t;
+} aidnav_attitude_in_t;
 
 typedef struct {
     int64_t utime;
     double heading;                /* rad, magnetic, any value (wrapped) */
-} aidnav_heading_t;
+} aidnav_heading_in_t;
 
 typedef struct {
     int64_t utime;
     double velocity[3];            /* m/s, body frame, over ground, |v| < 20 */
     int bottom_lock;               /* 0: no bottom lock (velocity ignored) */
-} aidnav_dvl_t;
+} aidnav_dvl_in_t;
 
 typedef struct {
     int64_t utime;
     double depth;                  /* m, positive down, -100 < d < 12000 */
-} aidnav_depth_t;
+} aidnav_depth_in_t;
 
 typedef struct {
     int64_t utime;
@@ -141,7 +141,7 @@ typedef struct {
     double slant_range;            /* m, <= 0: unknown (then depth is used) */
     double sigma_north;            /* m, white 1-sigma; <= 0: use the model */
     double sigma_east;             /* m */
-} aidnav_fix_t;
+} aidnav_fix_in_t;
 
 /* What happened to a fix. */
 typedef struct {
@@ -236,12 +236,12 @@ aidnav_status_t aidnav_config_check(const aidnav_config_t *cfg);
 aidnav_status_t aidnav_init(aidnav_t *nav, const aidnav_config_t *cfg,
                             const lkf_storage_t *store);
 
-aidnav_status_t aidnav_attitude(aidnav_t *nav, const aidnav_attitude_t *s);
-aidnav_status_t aidnav_heading(aidnav_t *nav, const aidnav_heading_t *s);
-aidnav_status_t aidnav_dvl(aidnav_t *nav, const aidnav_dvl_t *s);
-aidnav_status_t aidnav_depth(aidnav_t *nav, const aidnav_depth_t *s);
+aidnav_status_t aidnav_attitude(aidnav_t *nav, const aidnav_attitude_in_t *s);
+aidnav_status_t aidnav_heading(aidnav_t *nav, const aidnav_heading_in_t *s);
+aidnav_status_t aidnav_dvl(aidnav_t *nav, const aidnav_dvl_in_t *s);
+aidnav_status_t aidnav_depth(aidnav_t *nav, const aidnav_depth_in_t *s);
 /* res may be NULL. */
-aidnav_status_t aidnav_fix(aidnav_t *nav, const aidnav_fix_t *s,
+aidnav_status_t aidnav_fix(aidnav_t *nav, const aidnav_fix_in_t *s,
                            aidnav_fix_result_t *res);
 
 /* Current filtered solution at the latest filter step. */

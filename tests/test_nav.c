@@ -134,7 +134,7 @@ static void bad_samples_return_a_status_and_leave_the_state_byte_identical(void 
 {
     static aidnav_t before;
     tm_config_t tc; aidnav_config_t cfg; aidnav_mem_t m; lkf_storage_t s;
-    aidnav_attitude_t a = {0}; aidnav_heading_t h = {0}; aidnav_dvl_t d = {0}; aidnav_depth_t dp = {0}; aidnav_fix_t f = {0};
+    aidnav_attitude_in_t a = {0}; aidnav_heading_in_t h = {0}; aidnav_dvl_in_t d = {0}; aidnav_depth_in_t dp = {0}; aidnav_fix_in_t f = {0};
     int64_t t;
     (void)st;
     tm_config_default(&tc); tc.duration = 60; aidnav_config_default(&cfg);
@@ -163,7 +163,7 @@ static int fail_write(void *ctx, uint64_t k, const uint8_t *r, size_t n) { (void
 static void storage_failure_returns_a_status_and_leaves_the_state_byte_identical(void **st)
 {
     static aidnav_t before;
-    tm_config_t tc; aidnav_config_t cfg; aidnav_mem_t m; lkf_storage_t s; aidnav_heading_t h;
+    tm_config_t tc; aidnav_config_t cfg; aidnav_mem_t m; lkf_storage_t s; aidnav_heading_in_t h;
     (void)st;
     tm_config_default(&tc); tc.duration = 30; aidnav_config_default(&cfg);
     aidnav_mem_init(&m, BUF, sizeof BUF); s = aidnav_mem_storage(&m);

@@ -200,7 +200,7 @@ static inline int tm_run(const tm_config_t *c, aidnav_t *nav, tm_observer_fn obs
         ev.t = t; ev.utime = ut; ev.north = N; ev.east = E; ev.heading = psi; ev.depth = depth;
 
         {   /* MRU every tick */
-            aidnav_attitude_t m;
+            aidnav_attitude_in_t m;
             m.utime = ut;
             m.roll = phi + ns * rp * tm_normal(&rng);
             m.pitch = th + ns * rp * tm_normal(&rng);
@@ -210,7 +210,7 @@ static inline int tm_run(const tm_config_t *c, aidnav_t *nav, tm_observer_fn obs
             if (obs) obs(ctx, nav, &ev);
         }
         if (i % c->compass_div == 0) {
-            aidnav_heading_t h;
+            aidnav_heading_in_t h;
             h.utime = ut;
             h.heading = fmod(psi + ns * (cpsi + cw * tm_normal(&rng)) + 4.0 * TM_PI, 2.0 * TM_PI);
             ev.kind = 1; ev.status = aidnav_heading(nav, &h);
@@ -218,7 +218,7 @@ static inline int tm_run(const tm_config_t *c, aidnav_t *nav, tm_observer_fn obs
             if (obs) obs(ctx, nav, &ev);
         }
         if (i % c->dvl_div == 0) {
-            aidnav_dvl_t d;
+            aidnav_dvl_in_t d;
             const int nolock = c->nolock_len > 0 && t >= c->nolock_start &&
                                t < c->nolock_start + c->nolock_len;
             d.utime = ut;
@@ -230,7 +230,7 @@ static inline int tm_run(const tm_config_t *c, aidnav_t *nav, tm_observer_fn obs
             if (obs) obs(ctx, nav, &ev);
         }
         if (i % c->depth_div == 0) {
-            aidnav_depth_t d;
+            aidnav_depth_in_t d;
             d.utime = ut;
             d.depth = depth + ns * 0.1 * tm_normal(&rng);
             ev.kind = 3; ev.status = aidnav_depth(nav, &d);
@@ -239,7 +239,7 @@ static inline int tm_run(const tm_config_t *c, aidnav_t *nav, tm_observer_fn obs
         }
         if (i % c->fix_div == 0 &&
             !(c->dropout_len > 0 && t >= c->dropout_start && t < c->dropout_start + c->dropout_len)) {
-            aidnav_fix_t fx;
+            aidnav_fix_in_t fx;
             const double slant = sqrt(depth * depth + 100.0 * 100.0);
             const double sw = sqrt(1.0 + (0.006 * slant) * (0.006 * slant));
             double fn = N + ns * (cN + sw * tm_normal(&rng));

@@ -46,11 +46,11 @@ typedef struct {
     uint16_t log;                  /* index of the log */
     uint8_t kind;                  /* SK_* */
     union {
-        aidnav_attitude_t att;
-        aidnav_depth_t depth;
-        aidnav_dvl_t dvl;
-        aidnav_heading_t heading;
-        aidnav_fix_t fix;
+        aidnav_attitude_in_t att;
+        aidnav_depth_in_t depth;
+        aidnav_dvl_in_t dvl;
+        aidnav_heading_in_t heading;
+        aidnav_fix_in_t fix;
     } u;
 } smooth_sample_t;
 

@@ -3,7 +3,7 @@
  * headers of the input types.
  *
  * Why separate: lcm-gen names package aidnav's struct attitude_t
- * "aidnav_attitude_t", which is also the name of the core's sample struct
+ * "aidnav_attitude_in_t", which is also the name of the core's sample struct
  * (lib/aidnav.h); the two cannot meet in one translation unit.  This unit
  * decodes into neutral plain values, smooth_merge.c builds the core's
  * samples from them.

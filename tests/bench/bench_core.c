@@ -49,14 +49,14 @@ int main(int argc, char **argv)
     for (k = 0; k < n; k++) {
         const int64_t ut = 1780300800000000LL + k * 100000LL;
         const double tt = (double)k * 0.1;
-        aidnav_attitude_t a = {ut, 0.001 * nrand(), 0.001 * nrand(), {0, 0, 7e-5}};
-        aidnav_dvl_t d = {ut, {v + 0.015 * nrand(), 0.015 * nrand(), 0.015 * nrand()}, 1};
-        aidnav_heading_t hd = {ut, psi + 0.0175 * nrand()};
+        aidnav_attitude_in_t a = {ut, 0.001 * nrand(), 0.001 * nrand(), {0, 0, 7e-5}};
+        aidnav_dvl_in_t d = {ut, {v + 0.015 * nrand(), 0.015 * nrand(), 0.015 * nrand()}, 1};
+        aidnav_heading_in_t hd = {ut, psi + 0.0175 * nrand()};
         aidnav_attitude(&nav, &a);
         aidnav_dvl(&nav, &d);
         aidnav_heading(&nav, &hd);
         if (k % 10 == 0) {
-            aidnav_fix_t f = {ut, lat0 + (v * tt * cos(psi) + 1.5 * nrand()) / RM,
+            aidnav_fix_in_t f = {ut, lat0 + (v * tt * cos(psi) + 1.5 * nrand()) / RM,
                               lon0 + (v * tt * sin(psi) + 1.5 * nrand()) / (RN * cos(lat0)), 100, 150, 0, 0};
             aidnav_fix(&nav, &f, NULL);
         }

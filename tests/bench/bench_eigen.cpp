@@ -52,16 +52,16 @@ int main(int argc, char **argv) {
     for (long long n = 0; n < N; ++n) {
         const int64_t t = 1000000 + n * 100000;
         const double tn = static_cast<double>(n) * 0.1;
-        aidnav_attitude_t a = {t, 0.0, 0.0, {Om * std::cos(lat0), 0.0, -Om * std::sin(lat0)}};
-        aidnav_dvl_t d = {t, {v, 0.0, 0.0}, 1};
-        aidnav_heading_t h = {t, psi + 0.01 * noise()};
+        aidnav_attitude_in_t a = {t, 0.0, 0.0, {Om * std::cos(lat0), 0.0, -Om * std::sin(lat0)}};
+        aidnav_dvl_in_t d = {t, {v, 0.0, 0.0}, 1};
+        aidnav_heading_in_t h = {t, psi + 0.01 * noise()};
         o.attitude(a);
         o.dvl(d);
         o.heading(h);
         if (n % 10 == 0) {
             const double north = v * std::cos(psi) * tn + 2.0 * noise();
             const double east = v * std::sin(psi) * tn + 2.0 * noise();
-            aidnav_fix_t f = {t, lat0 + north / RM, lon0 + east / (RN * std::cos(lat0)), 0.0, 100.0, 0.0, 0.0};
+            aidnav_fix_in_t f = {t, lat0 + north / RM, lon0 + east / (RN * std::cos(lat0)), 0.0, 100.0, 0.0, 0.0};
             o.fix(f, nullptr);
         }
     }

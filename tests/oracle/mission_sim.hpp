@@ -106,11 +106,11 @@ enum Kind { HEADING = 0, FIX = 1, ATTITUDE = 2, DVL = 3, DEPTH = 4 };
 struct Event {
     Kind kind;
     int64_t utime;
-    aidnav_attitude_t att;
-    aidnav_heading_t head;
-    aidnav_dvl_t dvl;
-    aidnav_depth_t depth;
-    aidnav_fix_t fix;
+    aidnav_attitude_in_t att;
+    aidnav_heading_in_t head;
+    aidnav_dvl_in_t dvl;
+    aidnav_depth_in_t depth;
+    aidnav_fix_in_t fix;
     /* truth at the sample (for sanity checks) */
     double true_north, true_east, true_heading;
     int bad_fix;                    /* 1: a deliberately wrong fix */

@@ -331,14 +331,14 @@ void Oracle::joseph1(Step &st, const Eigen::Matrix<double, 1, 7> &h, double nu, 
 
 /* §6/§8: the fix's transponder position in local metres minus the
  * transponder lever arm rotated with the held attitude and compass heading. */
-Vec2 Oracle::fix_local(const aidnav_fix_t &s) const {
+Vec2 Oracle::fix_local(const aidnav_fix_in_t &s) const {
     Vec2 p(( s.latitude - lat0_) * RM0_, wrap_pi(s.longitude - lon0_) * RN0_ * std::cos(lat0_));
     const Vec3 r(cfg_.lever_transponder[0], cfg_.lever_transponder[1], cfg_.lever_transponder[2]);
     const Vec3 lev = R_nb(phi_, theta_, psi_c_) * r;
     return p - lev.head<2>();
 }
 
-void Oracle::fix_sigma(const aidnav_fix_t &s, double sw[2]) const {
+void Oracle::fix_sigma(const aidnav_fix_in_t &s, double sw[2]) const {
     double slant = s.slant_range > 0 ? s.slant_range : (s.depth > 0 ? s.depth : depth_);
     const double model = std::sqrt(cfg_.fix_white_a * cfg_.fix_white_a +
                                    (cfg_.fix_white_k * slant) * (cfg_.fix_white_k * slant));
@@ -381,7 +381,7 @@ void Oracle::initialise(int64_t t, const Vec2 &pfix, const double sw[2]) {
     update_psi_dot();   /* see the header: psi_dot needs psi_g and the latitude */
 }
 
-Status Oracle::attitude(const aidnav_attitude_t &s) {
+Status Oracle::attitude(const aidnav_attitude_in_t &s) {
     if (!finite(s.roll) || !finite(s.pitch) || !finite(s.rate[0]) || !finite(s.rate[1]) ||
         !finite(s.rate[2]))
         return OR_E_NONFINITE;
@@ -396,7 +396,7 @@ Status Oracle::attitude(const aidnav_attitude_t &s) {
     return OR_OK;
 }
 
-Status Oracle::heading(const aidnav_heading_t &s) {
+Status Oracle::heading(const aidnav_heading_in_t &s) {
     if (!finite(s.heading)) return OR_E_NONFINITE;
     Status st = pre_sample(s.utime);
     if (st != OR_OK) return st;
@@ -419,7 +419,7 @@ Status Oracle::heading(const aidnav_heading_t &s) {
     return OR_OK;
 }
 
-Status Oracle::dvl(const aidnav_dvl_t &s) {
+Status Oracle::dvl(const aidnav_dvl_in_t &s) {
     if (!finite(s.velocity[0]) || !finite(s.velocity[1]) || !finite(s.velocity[2]))
         return OR_E_NONFINITE;
     const Status st = pre_sample(s.utime);
@@ -436,7 +436,7 @@ Status Oracle::dvl(const aidnav_dvl_t &s) {
     return OR_OK;
 }
 
-Status Oracle::depth(const aidnav_depth_t &s) {
+Status Oracle::depth(const aidnav_depth_in_t &s) {
     if (!finite(s.depth)) return OR_E_NONFINITE;
     const Status st = pre_sample(s.utime);
     if (st != OR_OK) return st;
@@ -444,7 +444,7 @@ Status Oracle::depth(const aidnav_depth_t &s) {
     return OR_OK;
 }
 
-Status Oracle::fix(const aidnav_fix_t &s, FixResult *res) {
+Status Oracle::fix(const aidnav_fix_in_t &s, FixResult *res) {
     FixResult dummy;
     if (!res) res = &dummy;
     *res = FixResult();

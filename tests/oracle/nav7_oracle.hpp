@@ -110,11 +110,11 @@ public:
     Oracle(const aidnav_config_t &cfg, std::size_t max_steps);
     Oracle(const aidnav_config_t &cfg, std::size_t max_steps, Options opt);
 
-    Status attitude(const aidnav_attitude_t &s);
-    Status heading(const aidnav_heading_t &s);
-    Status dvl(const aidnav_dvl_t &s);
-    Status depth(const aidnav_depth_t &s);
-    Status fix(const aidnav_fix_t &s, FixResult *res);
+    Status attitude(const aidnav_attitude_in_t &s);
+    Status heading(const aidnav_heading_in_t &s);
+    Status dvl(const aidnav_dvl_in_t &s);
+    Status depth(const aidnav_depth_in_t &s);
+    Status fix(const aidnav_fix_in_t &s, FixResult *res);
 
     /* RTS pass over the history, in place: afterwards solution(k) is smoothed. */
     Status smooth();
@@ -156,8 +156,8 @@ private:
     void update_vn();
     void update_psi_dot();
     void initialise(int64_t t, const Vec2 &pfix, const double sw[2]);
-    Vec2 fix_local(const aidnav_fix_t &s) const;
-    void fix_sigma(const aidnav_fix_t &s, double sw[2]) const;
+    Vec2 fix_local(const aidnav_fix_in_t &s) const;
+    void fix_sigma(const aidnav_fix_in_t &s, double sw[2]) const;
     void joseph(Step &st, const Eigen::Matrix<double, 2, 7> &H, const Vec2 &nu,
                 const Eigen::Matrix2d &R);
     void joseph1(Step &st, const Eigen::Matrix<double, 1, 7> &h, double nu, double r);

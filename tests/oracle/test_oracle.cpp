@@ -225,9 +225,9 @@ static void test_initialisation_matches_model_section_4() {
     c.lever_transponder[0] = 2.0;            /* 2 m forward */
     Oracle o(c, 8);
     NoMalloc guard;
-    aidnav_attitude_t a = {1000000, 0.0, 0.0, {0, 0, 0}};
-    aidnav_heading_t h = {1000000, 90.0 * kDeg};
-    aidnav_fix_t f = {1000000, 60.0 * kDeg, 5.0 * kDeg, 100.0, 0.0, 0.0, 0.0};
+    aidnav_attitude_in_t a = {1000000, 0.0, 0.0, {0, 0, 0}};
+    aidnav_heading_in_t h = {1000000, 90.0 * kDeg};
+    aidnav_fix_in_t f = {1000000, 60.0 * kDeg, 5.0 * kDeg, 100.0, 0.0, 0.0, 0.0};
     FixResult r;
     EXPECT(o.fix(f, &r) == OR_OK && !r.used_for_init && !o.initialised(),
            "a fix before heading and attitude must not initialise");
@@ -279,9 +279,9 @@ static void test_time_going_backwards_is_refused_and_changes_nothing() {
     default_config(&c);
     Oracle o(c, 8);
     NoMalloc guard;
-    aidnav_attitude_t a = {1000000, 0.01, 0.02, {0, 0, 0.01}};
-    aidnav_heading_t h = {1000000, 10.0 * kDeg};
-    aidnav_fix_t f = {1000000, 60.0 * kDeg, 5.0 * kDeg, 0.0, 120.0, 0.0, 0.0};
+    aidnav_attitude_in_t a = {1000000, 0.01, 0.02, {0, 0, 0.01}};
+    aidnav_heading_in_t h = {1000000, 10.0 * kDeg};
+    aidnav_fix_in_t f = {1000000, 60.0 * kDeg, 5.0 * kDeg, 0.0, 120.0, 0.0, 0.0};
     o.attitude(a);
     o.heading(h);
     o.fix(f, nullptr);
@@ -664,14 +664,14 @@ static void test_core_propagate_only_step_from_zero_error_is_dead_reckoning() {
     for (int n = 0; n <= 11; ++n) {
         const int64_t t = 1000000 + n * 100000;
         /* at rest against the earth: the gyro reads the earth rate */
-        aidnav_attitude_t a = {t, 0.0, 0.0, {Om * std::cos(L), 0.0, -Om * std::sin(L)}};
-        aidnav_dvl_t d = {t, {2.0, 0.0, 0.0}, 1};
+        aidnav_attitude_in_t a = {t, 0.0, 0.0, {Om * std::cos(L), 0.0, -Om * std::sin(L)}};
+        aidnav_dvl_in_t d = {t, {2.0, 0.0, 0.0}, 1};
         EXPECT(aidnav_attitude(&nav, &a) == AIDNAV_OK && aidnav_dvl(&nav, &d) == AIDNAV_OK, "samples refused");
         o.attitude(a);
         o.dvl(d);
         if (n == 0) {
-            aidnav_heading_t h = {t, 0.0};
-            aidnav_fix_t f = {t, L, 5.0 * kDeg, 0.0, 100.0, 0.0, 0.0};
+            aidnav_heading_in_t h = {t, 0.0};
+            aidnav_fix_in_t f = {t, L, 5.0 * kDeg, 0.0, 100.0, 0.0, 0.0};
             EXPECT(aidnav_heading(&nav, &h) == AIDNAV_OK, "heading refused");
             aidnav_fix_result_t r;
             EXPECT(aidnav_fix(&nav, &f, &r) == AIDNAV_OK && r.used_for_init, "no initialisation");
@@ -704,13 +704,13 @@ static void test_core_propagate_only_step_from_zero_error_is_dead_reckoning() {
         Oracle o0(c0, 64);
         for (int n = 0; n <= 11; ++n) {
             const int64_t t = 1000000 + n * 100000;
-            aidnav_attitude_t a = {t, 0.0, 0.0, {Om * std::cos(L), 0.0, -Om * std::sin(L)}};
-            aidnav_dvl_t d = {t, {2.0, 0.0, 0.0}, 1};
+            aidnav_attitude_in_t a = {t, 0.0, 0.0, {Om * std::cos(L), 0.0, -Om * std::sin(L)}};
+            aidnav_dvl_in_t d = {t, {2.0, 0.0, 0.0}, 1};
             o0.attitude(a);
             o0.dvl(d);
             if (n == 0) {
-                aidnav_heading_t h = {t, 0.0};
-                aidnav_fix_t f = {t, L, 5.0 * kDeg, 0.0, 100.0, 0.0, 0.0};
+                aidnav_heading_in_t h = {t, 0.0};
+                aidnav_fix_in_t f = {t, L, 5.0 * kDeg, 0.0, 100.0, 0.0, 0.0};
                 o0.heading(h);
                 o0.fix(f, nullptr);
             }
