@@ -3,10 +3,11 @@
  * headers of the input types.
  *
  * Why separate: lcm-gen names package aidnav's struct attitude_t
- * "aidnav_attitude_in_t", which is also the name of the core's sample struct
- * (lib/aidnav.h); the two cannot meet in one translation unit.  This unit
- * decodes into neutral plain values, smooth_merge.c builds the core's
- * samples from them.
+ * "aidnav_attitude_t"; the core's sample structs were renamed
+ * aidnav_*_in_t so both can now meet in one translation unit, but keeping
+ * the wire decoding in one place still keeps the rest of the tool free of
+ * lcm-gen types.  This unit decodes into neutral plain values,
+ * smooth_merge.c builds the core's samples from them.
  */
 #ifndef AIDNAV_SMOOTH_DECODE_H
 #define AIDNAV_SMOOTH_DECODE_H
