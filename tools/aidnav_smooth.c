@@ -71,6 +71,9 @@ static const char *usage_text =
 "  --window S            reorder window: how much later than its log's newest\n"
 "                        sample a sample may appear (default 30 s); later ones\n"
 "                        are dropped and counted\n"
+"  --records DIR         instead of LOGs: smooth the forward-pass records that\n"
+"                        aidnav-navd persisted in DIR (backward pass only; DIR is\n"
+"                        not modified).  --config must be the one navd ran with\n"
 "  --keep-storage        keep the storage and side files (OUT.store.tmp,\n"
 "                        OUT.side.tmp)\n"
 "  --quiet               no progress and no summary on stderr\n"
@@ -356,6 +359,280 @@ static int fail(run_t *r, smooth_merge_t *m, int keep, const char *msg)
     return 1;
 }
 
+/* ==== --records DIR: the backward pass over aidnav-navd's records ==========
+ *
+ * A separate path (issue 5): aidnav-navd ran the forward pass onboard and
+ * persisted its records (tools/navd_records.h); here only the RTS pass and
+ * the outputs run.  The core has no function that restores a navigator from
+ * persisted records, so this uses the public lkf.h / nav7.h API: lkf_smooth
+ * with a transition callback that decodes the record user bytes as
+ * lib/aidnav.h documents them and calls nav7_transition with the same
+ * arguments the core's own callback computes (bit-identical matrices), and
+ * builds the solutions from x and P as aidnav_smooth() does.  Latitude and
+ * longitude go through aidnav_to_latlon of a navigator initialised by one
+ * synthetic fix at the persisted origin (use_origin = 1), i.e. the core's
+ * own radii.  The store is copied next to the output first, so DIR keeps
+ * its forward-pass records. */
+#include <stddef.h>
+#include "navd_records.h"
+
+typedef char side_layout_matches_navd[(sizeof(side_rec_t) == sizeof(navd_side_t) &&
+                                       offsetof(side_rec_t, filt) == offsetof(navd_side_t, filt) &&
+                                       offsetof(side_rec_t, dr) == offsetof(navd_side_t, dr) &&
+                                       offsetof(side_rec_t, rate) == offsetof(navd_side_t, rate))
+                                      ? 1 : -1];
+
+typedef struct {
+    nav7_const_t mc;
+    nav7_cache_t cache;
+} rec_model_t;
+
+/* User bytes of a record (lib/aidnav.h): float du[3] | u64 dt_us:40, nolock:16, flags:8. */
+static void rec_user(const uint8_t *ub, double du[3], int64_t *dt_us, uint32_t *nl16,
+                     uint32_t *flags)
+{
+    float f[3];
+    uint64_t w;
+    memcpy(f, ub, sizeof f);
+    memcpy(&w, ub + 12, 8);
+    for (int i = 0; i < 3; i++) du[i] = (double)f[i];
+    *dt_us = (int64_t)(w & (((uint64_t)1 << 40) - 1));
+    *nl16 = (uint32_t)((w >> 40) & 0xffffu);
+    *flags = (uint32_t)(w >> 56);
+}
+
+static int rec_transition(void *ctx, const uint8_t *user, lkf_sparse_t *F, double *Q, double *u)
+{
+    rec_model_t *m = ctx;
+    double du[3], dt;
+    int64_t dt_us;
+    uint32_t nl, flags;
+    rec_user(user, du, &dt_us, &nl, &flags);
+    dt = (double)dt_us * 1e-6;
+    nav7_transition(&m->mc, &m->cache, dt, du, dt * ((double)nl / 65535.0), F, Q, u);
+    return 0;
+}
+
+static double rec_wrap_2pi(double a)   /* as the core's wrap_2pi */
+{
+    a = fmod(a, 2.0 * M_PI);
+    if (a < 0.0) a += 2.0 * M_PI;
+    if (a >= 2.0 * M_PI) a -= 2.0 * M_PI;
+    return a;
+}
+
+static int rec_no_store(void *ctx, uint64_t k, const uint8_t *rec, size_t size)
+{
+    (void)ctx; (void)k; (void)rec; (void)size;
+    return -1;
+}
+static int rec_no_load(void *ctx, uint64_t k, uint8_t *rec, size_t size)
+{
+    (void)ctx; (void)k; (void)rec; (void)size;
+    return -1;
+}
+
+static int rec_copy(const char *from, const char *to, char *err, size_t n)
+{
+    FILE *a = fopen(from, "rb"), *b = a ? fopen(to, "wb") : NULL;
+    static char buf[1 << 20];
+    size_t k;
+    int ok = a && b;
+    while (ok && (k = fread(buf, 1, sizeof buf, a)) > 0) ok = fwrite(buf, 1, k, b) == k;
+    if (a && ferror(a)) ok = 0;
+    if (b && fclose(b) != 0) ok = 0;
+    if (a) fclose(a);
+    if (!ok) snprintf(err, n, "%s: cannot copy the records to %s: %s", from, to, strerror(errno));
+    return ok ? 0 : -1;
+}
+
+static lkf_rts_t REC_WS;
+
+static int smooth_records(run_t *r, const char *dir, int quiet)
+{
+    char src[1100], msg[1600];
+    aidnav_file_header_t want;
+    double t0 = now_s();
+    memset(&want, 0, sizeof want);
+    want.record_size = AIDNAV_RECORD_SIZE;
+    want.n = NAV7_N;
+    want.user_bytes = AIDNAV_USER_BYTES;
+    want.config_hash = aidnav_config_hash(&r->cfg.nav);
+    snprintf(src, sizeof src, "%s/%s", dir, NAVD_STORE_NAME);
+    if (aidnav_file_open(&r->fs, src, &want) != 0) {
+        snprintf(msg, sizeof msg, "%s%s", aidnav_file_error(&r->fs),
+                 strstr(aidnav_file_error(&r->fs), "configuration")
+                     ? " (pass the --config aidnav-navd ran with)" : "");
+        return fail(r, NULL, 0, msg);
+    }
+    navd_meta_t meta;
+    memcpy(&meta, r->fs.hdr.meta, sizeof meta);
+    uint64_t count = r->fs.hdr.count;
+    aidnav_file_close(&r->fs);
+    if (memcmp(meta.magic, NAVD_META_MAGIC, 8) != 0 || meta.version != NAVD_META_VERSION) {
+        snprintf(msg, sizeof msg, "%s: byte 64: no aidnav-navd metadata (version %u) in the "
+                 "header: not a navd records file", src, NAVD_META_VERSION);
+        return fail(r, NULL, 0, msg);
+    }
+    if (meta.side_size != sizeof(navd_side_t) || meta.record_version != AIDNAV_RECORD_VERSION ||
+        meta.records != count) {
+        snprintf(msg, sizeof msg, "%s: byte 64: metadata inconsistent (side records %u B, record "
+                 "version %u, %" PRIu64 " records; header %" PRIu64 ", this build %zu B, %u)", src,
+                 meta.side_size, meta.record_version, meta.records, count, sizeof(navd_side_t),
+                 AIDNAV_RECORD_VERSION);
+        return fail(r, NULL, 0, msg);
+    }
+    if (count == 0) {
+        snprintf(msg, sizeof msg, "%s: no records (the navigator was never initialised)", src);
+        return fail(r, NULL, 0, msg);
+    }
+    snprintf(r->side_path, sizeof r->side_path, "%s/%s", dir, NAVD_SIDE_NAME);
+    r->side = fopen(r->side_path, "rb");
+    struct stat sst;
+    if (!r->side || fstat(fileno(r->side), &sst) != 0 ||
+        (uint64_t)sst.st_size < count * sizeof(navd_side_t)) {
+        snprintf(msg, sizeof msg, "%s: %s (%" PRIu64 " records need %" PRIu64 " bytes)",
+                 r->side_path, r->side ? "truncated" : strerror(errno), count,
+                 (uint64_t)(count * sizeof(navd_side_t)));
+        r->side_path[0] = 0;       /* never remove DIR's files */
+        return fail(r, NULL, 0, msg);
+    }
+    static char sidebuf[1 << 20];
+    setvbuf(r->side, sidebuf, _IOFBF, sizeof sidebuf);
+
+    /* a private copy of the store: the RTS pass rewrites it in place */
+    snprintf(r->store_path, sizeof r->store_path, "%s.store.tmp", r->out);
+    if (rec_copy(src, r->store_path, msg, sizeof msg) != 0) {
+        unlink(r->store_path);
+        r->store_path[0] = 0;
+        r->side_path[0] = 0;
+        return fail(r, NULL, 0, msg);
+    }
+    if (aidnav_file_open(&r->fs, r->store_path, &want) != 0) {
+        snprintf(msg, sizeof msg, "%s", aidnav_file_error(&r->fs));
+        r->side_path[0] = 0;
+        return fail(r, NULL, 0, msg);
+    }
+    lkf_storage_t store = aidnav_file_storage(&r->fs);
+
+    /* the origin, through the core: one synthetic fix at the origin */
+    {
+        aidnav_config_t oc = r->cfg.nav;
+        lkf_storage_t none = {NULL, rec_no_store, rec_no_load};
+        aidnav_attitude_in_t att;
+        aidnav_heading_in_t hd;
+        aidnav_fix_in_t fx;
+        memset(&att, 0, sizeof att);
+        memset(&hd, 0, sizeof hd);
+        memset(&fx, 0, sizeof fx);
+        oc.use_origin = 1;
+        oc.origin_latitude = meta.origin_lat;
+        oc.origin_longitude = meta.origin_lon;
+        att.utime = hd.utime = fx.utime = meta.t_init;
+        fx.latitude = meta.origin_lat;
+        fx.longitude = meta.origin_lon;
+        if (aidnav_init(&r->nav, &oc, &none) != AIDNAV_OK ||
+            aidnav_attitude(&r->nav, &att) != AIDNAV_OK ||
+            aidnav_heading(&r->nav, &hd) != AIDNAV_OK || aidnav_fix(&r->nav, &fx, NULL) != AIDNAV_OK) {
+            snprintf(msg, sizeof msg, "%s: byte 88: origin %.9f, %.9f deg refused by the navigator",
+                     src, meta.origin_lat / DEG, meta.origin_lon / DEG);
+            r->side_path[0] = 0;
+            return fail(r, NULL, 0, msg);
+        }
+    }
+
+    rec_model_t model;
+    nav7_const_init(&model.mc, &r->cfg.nav.model);
+    nav7_cache_init(&model.cache);
+    r->nrec = count;
+    r->progress = !quiet && isatty(2);
+    double t1 = now_s();
+    if (lkf_smooth(&REC_WS, &store, NAV7_N, AIDNAV_USER_BYTES, count, rec_transition, &model) !=
+        LKF_OK) {
+        snprintf(msg, sizeof msg, "smoothing the records of %s failed (%s)", dir,
+                 aidnav_file_error(&r->fs));
+        r->side_path[0] = 0;
+        return fail(r, NULL, 0, msg);
+    }
+    double t_rts = now_s() - t1;
+
+    snprintf(r->out_tmp, sizeof r->out_tmp, "%s.partial", r->out);
+    r->log = lcm_eventlog_create(r->out_tmp, "w");
+    if (!r->log) {
+        snprintf(msg, sizeof msg, "%s: cannot create: %s", r->out_tmp, strerror(errno));
+        r->out_tmp[0] = 0;
+        r->side_path[0] = 0;
+        return fail(r, NULL, 0, msg);
+    }
+    r->side_path[0] = 0;           /* from here on r->side is DIR's: never unlink it */
+    if (smooth_export_open(&r->x, &r->cfg) != 0) return fail(r, NULL, 0, r->x.err);
+    r->origin_lat = meta.origin_lat;
+    r->origin_lon = meta.origin_lon;
+    aidnav_to_latlon(&r->nav, 0.0, 0.0, &r->origin_lat, &r->origin_lon);
+    r->grid_us = r->cfg.rate_hz > 0.0 ? (int64_t)llround(1e6 / r->cfg.rate_hz) : 0;
+    r->t_start = now_s();
+    int64_t t = meta.t_init;
+    for (uint64_t k = 0; k < count; k++) {
+        double x[NAV7_N], P[NAV7_N * NAV7_N], du[3];
+        uint8_t ub[AIDNAV_USER_BYTES];
+        int64_t dt_us;
+        uint32_t nl, flags;
+        if (lkf_load(&store, NAV7_N, AIDNAV_USER_BYTES, k, x, P, ub) != LKF_OK) {
+            snprintf(msg, sizeof msg, "%s: record %" PRIu64 ": cannot read (%s)", r->store_path, k,
+                     aidnav_file_error(&r->fs));
+            return fail(r, NULL, 0, msg);
+        }
+        rec_user(ub, du, &dt_us, &nl, &flags);
+        t += dt_us;
+        aidnav_solution_t s;
+        memset(&s, 0, sizeof s);
+#define PP(i, j) P[(i) * NAV7_N + (j)]
+        s.utime = t;
+        s.north = x[NAV7_PN];
+        s.east = x[NAV7_PE];
+        aidnav_to_latlon(&r->nav, s.north, s.east, &s.latitude, &s.longitude);
+        s.heading = rec_wrap_2pi(x[NAV7_PSI]);
+        s.sigma_north = sqrt(PP(NAV7_PN, NAV7_PN));
+        s.sigma_east = sqrt(PP(NAV7_PE, NAV7_PE));
+        s.cov_north_east = PP(NAV7_PN, NAV7_PE);
+        s.sigma_heading = sqrt(PP(NAV7_PSI, NAV7_PSI));
+        s.compass_error = x[NAV7_CPSI];
+        s.gyro_error = x[NAV7_BG];
+        s.fix_error_north = x[NAV7_CN];
+        s.fix_error_east = x[NAV7_CE];
+        s.sigma_compass_error = sqrt(PP(NAV7_CPSI, NAV7_CPSI));
+        s.flags = flags | AIDNAV_F_SMOOTHED;
+#undef PP
+        if (on_smoothed(r, &s) != 0) return fail(r, NULL, 0, r->err);
+    }
+    if (r->progress) fprintf(stderr, "\r%70s\r", "");
+    aidnav_file_close(&r->fs);
+    unlink(r->store_path);
+    fclose(r->side);
+    r->side = NULL;
+    fflush(r->log->f);
+    int werr = ferror(r->log->f);
+    lcm_eventlog_destroy(r->log);
+    r->log = NULL;
+    if (werr) return fail(r, NULL, 0, "output log: write error");
+    if (smooth_export_close(&r->x) != 0) return fail(r, NULL, 0, r->x.err);
+    if (rename(r->out_tmp, r->out) != 0) {
+        snprintf(msg, sizeof msg, "%s: cannot rename into place: %s", r->out, strerror(errno));
+        return fail(r, NULL, 0, msg);
+    }
+    if (!quiet) {
+        char a[40], b[40];
+        fprintf(stderr, "aidnav-smooth: records of %s (%s, %" PRIu64 " epochs, %s to %s): "
+                "backward pass %.2f s, total %.2f s\n  wrote %s (%" PRIu64 " NAV_DEADRECKON, %"
+                PRIu64 " NAV_FILTERED, %" PRIu64 " NAV_SMOOTHED)\n", dir,
+                meta.state == NAVD_META_STOPPED ? "navd stopped cleanly"
+                                                : "navd was running: records up to its last checkpoint",
+                count, fmt_utc(meta.t_init, a, sizeof a), fmt_utc(t, b, sizeof b), t_rts,
+                now_s() - t0, r->out, r->written[0], r->written[1], r->written[2]);
+    }
+    return 0;
+}
+
 static run_t R;                    /* large (aidnav_file_t holds its block buffer) */
 static smooth_merge_t M;
 
@@ -365,16 +642,17 @@ int main(int argc, char **argv)
     const char *config = NULL, *origin = NULL;
     const char *offs[SMOOTH_MAX_LOGS * 2];
     int noffs = 0, print_config = 0, keep = 0, quiet = 0;
+    const char *records_dir = NULL;
     double rate = -1.0, window = -1.0;
     enum { O_CONFIG = 256, O_PRINT, O_CSV, O_SBET, O_FNV, O_GEO, O_TOFF, O_ORIGIN, O_RATE,
-           O_KEEP, O_QUIET, O_WINDOW };
+           O_KEEP, O_QUIET, O_WINDOW, O_RECORDS };
     static const struct option opts[] = {
         {"output", required_argument, 0, 'o'}, {"config", required_argument, 0, O_CONFIG},
         {"print-config", no_argument, 0, O_PRINT}, {"csv", required_argument, 0, O_CSV},
         {"sbet", required_argument, 0, O_SBET}, {"fnv", required_argument, 0, O_FNV},
         {"geojson", required_argument, 0, O_GEO}, {"time-offset", required_argument, 0, O_TOFF},
         {"origin", required_argument, 0, O_ORIGIN}, {"rate", required_argument, 0, O_RATE},
-        {"window", required_argument, 0, O_WINDOW},
+        {"window", required_argument, 0, O_WINDOW}, {"records", required_argument, 0, O_RECORDS},
         {"keep-storage", no_argument, 0, O_KEEP}, {"quiet", no_argument, 0, O_QUIET},
         {"help", no_argument, 0, 'h'}, {0, 0, 0, 0}};
     int c;
@@ -406,6 +684,7 @@ int main(int argc, char **argv)
                 return die_usage("--window wants seconds, 0..3600");
             break;
         case O_KEEP: keep = 1; break;
+        case O_RECORDS: records_dir = optarg; break;
         case O_QUIET: quiet = 1; break;
         case 'h': fputs(usage_text, stdout); return 0;
         case ':': {
@@ -445,6 +724,15 @@ int main(int argc, char **argv)
         return 0;
     }
     int nlogs = argc - optind;
+    if (records_dir) {
+        if (nlogs > 0)
+            return die_usage("--records DIR replaces the input logs (to merge new vessel data, "
+                             "smooth the logs instead)");
+        if (noffs || window >= 0.0)
+            return die_usage("--time-offset and --window apply to input logs, not to --records");
+        if (!r->out) return die_usage("no output given (-o OUT.lcmlog)");
+        return smooth_records(r, records_dir, quiet);
+    }
     const char *const *logs = (const char *const *)argv + optind;
     if (nlogs < 1) return die_usage("no input log given");
     if (nlogs > SMOOTH_MAX_LOGS) return die_usage("too many input logs (at most 64)");
