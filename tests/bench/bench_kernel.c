@@ -52,7 +52,28 @@ int main(int argc, char **argv)
     double sink = 0, t0, t1, t2, t3;
     long n, k, accepted = 0;
     aidnav_file_header_t h = {0}; lkf_storage_t st; struct rusage ru; uint8_t ub[USER];
-    if (argc != 3) { fprintf(stderr, "usage: bench_kernel EPOCHS STORAGE_FILE\n"); return 2; }
+    if (argc == 2 && strcmp(argv[1], "--model") == 0) {
+        /* the model matrices, for the Python peer (bench_filterpy.py) */
+        double du[3] = {duf[0], duf[1], duf[2]};
+        int i, e;
+        nav7_params_default(&par); nav7_const_init(&m.mc, &par);
+        nav7_transition(&m.mc, NULL, (double)(float)dt, du, 0.0, &F, Q, u);
+        nav7_initial(&m.mc, p0, sw, psi, x0, P0);
+        printf("{\"F\": [");
+        for (e = 0; e < F.nnz; e++) printf("%s[%d, %d, %.17g]", e ? ", " : "", F.row[e], F.col[e], F.val[e]);
+        printf("], \"Q\": [");
+        for (i = 0; i < LKF_NPACK(NAV7_N); i++) printf("%s%.17g", i ? ", " : "", Q[i]);
+        printf("], \"u\": [");
+        for (i = 0; i < NAV7_N; i++) printf("%s%.17g", i ? ", " : "", u[i]);
+        printf("], \"x0\": [");
+        for (i = 0; i < NAV7_N; i++) printf("%s%.17g", i ? ", " : "", x0[i]);
+        printf("], \"P0\": [");
+        for (i = 0; i < NAV7_N * NAV7_N; i++) printf("%s%.17g", i ? ", " : "", P0[i]);
+        printf("], \"r_heading\": %.17g, \"r_fix\": 1.69, \"psi\": %.17g, \"v\": %.17g, \"dt\": %.17g}\n",
+               par.compass_white_sigma * par.compass_white_sigma, psi, v, dt);
+        return 0;
+    }
+    if (argc != 3) { fprintf(stderr, "usage: bench_kernel EPOCHS STORAGE_FILE | bench_kernel --model\n"); return 2; }
     n = atol(argv[1]);
     nav7_params_default(&par); nav7_const_init(&m.mc, &par); nav7_cache_init(&m.cache);
     nav7_rows_fix(Hf); nav7_row_heading(&hh);
