@@ -7,7 +7,7 @@ ORACLE_HDRS   := tests/oracle/nav7_oracle.hpp tests/oracle/mission_sim.hpp lib/a
 # guard is live; -O2 because the mission is ~12 500 steps run three times.
 ORACLE_CXXFLAGS := -std=c++17 -O2 -g -Wall -Wextra -Ilib $(EIGEN_INC) -DEIGEN_RUNTIME_NO_MALLOC
 # Benchmark build: no guard, no asserts.
-BENCH_EIGEN_CXXFLAGS := -std=c++17 -O2 -DNDEBUG -Wall -Wextra -Ilib $(EIGEN_INC)
+BENCH_EIGEN_CXXFLAGS := -std=c++17 -O2 -DNDEBUG $(CORE_ARCH) -Wall -Wextra -Ilib $(EIGEN_INC)
 
 $(BUILD)/tests/test_oracle: tests/oracle/test_oracle.cpp tests/oracle/nav7_oracle.cpp $(ORACLE_HDRS) $(BUILD)/libaidnav.a
 	@mkdir -p $(@D)

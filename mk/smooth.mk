@@ -59,11 +59,11 @@ TEST_SUITES += test-lcmlog test-smooth
 
 # Benchmark: a 6-hour simulated mission (aidnav-sim, not committed), then
 # end-to-end aidnav-smooth; build/bench/smooth.json.
-bench-smooth: $(BUILD)/bin/aidnav-smooth $(BUILD)/bin/aidnav-sim
+bench-smooth: $(BUILD)/bin/aidnav-smooth $(BUILD)/bin/aidnav-sim $(BUILD)/bench/maxrss
 	@mkdir -p $(BUILD)/bench
 	PYTHONPATH="$(CURDIR)/$(LCMGEN_PY):$(CURDIR)/tools" \
 	$(PY) tests/python/bench_smooth.py --bin $(BUILD)/bin --work $(BUILD)/bench/smooth-work \
-	    --out $(BUILD)/bench/smooth.json
+	    --out $(BUILD)/bench/smooth.json --maxrss $(BUILD)/bench/maxrss
 
 BENCHES += bench-smooth
 

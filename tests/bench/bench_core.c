@@ -12,6 +12,7 @@
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 #include <sys/resource.h>
 #include <time.h>
 #include <unistd.h>
@@ -31,12 +32,26 @@ static double nrand(void)
 static double sink;
 static int consume(void *ctx, const aidnav_solution_t *s) { (void)ctx; sink += s->north + s->sigma_north; return 0; }
 
+/* Peak resident set of this program image: VmHWM from /proc/self/status
+ * (getrusage's ru_maxrss would include the parent's pages when started by
+ * fork + exec, e.g. from Python). */
+static long peak_rss_kb(void)
+{
+    char line[256]; long kb = -1;
+    FILE *f = fopen("/proc/self/status", "r");
+    if (!f) return -1;
+    while (fgets(line, sizeof line, f))
+        if (strncmp(line, "VmHWM:", 6) == 0) { kb = atol(line + 6); break; }
+    fclose(f);
+    return kb;
+}
+
 int main(int argc, char **argv)
 {
     static aidnav_t nav;
     static aidnav_file_t fs;
     aidnav_config_t cfg; aidnav_file_header_t h = {0}; lkf_storage_t st;
-    long n, k; double t0, t1, t2; struct rusage ru; long size;
+    long n, k; double t0, t1, t2; long size;
     const double lat0 = 1.1, lon0 = 0.18, RM = 6.36e6, RN = 6.39e6, v = 2.0, psi = 0.7854;
     if (argc != 3) { fprintf(stderr, "usage: bench_core EPOCHS STORAGE_FILE\n"); return 2; }
     n = atol(argv[1]);
@@ -66,14 +81,13 @@ int main(int argc, char **argv)
     if (aidnav_smooth(&nav, consume, NULL) != AIDNAV_OK) { fprintf(stderr, "smooth failed: %s\n", aidnav_file_error(&fs)); return 1; }
     t2 = now();
     aidnav_file_close(&fs);
-    getrusage(RUSAGE_SELF, &ru);
     {
         FILE *f = fopen(argv[2], "rb"); fseek(f, 0, SEEK_END); size = ftell(f); fclose(f);
     }
     printf("{\"epochs\": %ld, \"records\": %llu, \"forward_s\": %.4f, \"smooth_s\": %.4f, \"epochs_per_s\": %.1f, "
            "\"storage_bytes\": %ld, \"storage_bytes_per_epoch\": %.2f, \"peak_rss_kb\": %ld, \"fixes_used\": %llu, \"sink\": %g}\n",
            n, (unsigned long long)aidnav_record_count(&nav), t1 - t0, t2 - t1, (double)n / (t2 - t0),
-           size, (double)(size - (long)AIDNAV_FILE_HEADER_SIZE) / (double)n, ru.ru_maxrss,
+           size, (double)(size - (long)AIDNAV_FILE_HEADER_SIZE) / (double)n, peak_rss_kb(),
            (unsigned long long)nav.count.fixes_used, sink);
     return 0;
 }

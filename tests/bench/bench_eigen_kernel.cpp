@@ -15,6 +15,8 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
+#include <cstdio>
 #include <vector>
 #include <sys/resource.h>
 
@@ -33,6 +35,20 @@ static double nrand() {
 }
 
 struct Step { V7 x; M7 P; };
+
+/* Peak resident set of this program image: VmHWM from /proc/self/status
+ * (getrusage's ru_maxrss would include the parent's pages when started by
+ * fork + exec, e.g. from Python). */
+static long peak_rss_kb(void)
+{
+    char line[256]; long kb = -1;
+    FILE *f = fopen("/proc/self/status", "r");
+    if (!f) return -1;
+    while (fgets(line, sizeof line, f))
+        if (strncmp(line, "VmHWM:", 6) == 0) { kb = atol(line + 6); break; }
+    fclose(f);
+    return kb;
+}
 
 int main(int argc, char **argv) {
     if (argc != 2) { std::fprintf(stderr, "usage: bench_eigen_kernel EPOCHS\n"); return 2; }
@@ -102,11 +118,11 @@ int main(int argc, char **argv) {
     double sink = 0;
     for (long k = 0; k < n; k++) sink += hist[k].x(0) + hist[k].P(0, 0);
     auto t3 = std::chrono::steady_clock::now();
-    struct rusage ru; getrusage(RUSAGE_SELF, &ru);
+    
     const double s = std::chrono::duration<double>(t3 - t0).count();
     std::printf("{\"epochs\": %ld, \"forward_s\": %.4f, \"smooth_s\": %.4f, \"epochs_per_s\": %.1f, "
                 "\"history_bytes_per_epoch\": %zu, \"peak_rss_kb\": %ld, \"fixes_accepted\": %ld, \"sink\": %.6g}\n",
                 n, std::chrono::duration<double>(t1 - t0).count(), std::chrono::duration<double>(t2 - t1).count(),
-                (double)n / s, sizeof(Step), ru.ru_maxrss, accepted, sink);
+                (double)n / s, sizeof(Step), peak_rss_kb(), accepted, sink);
     return 0;
 }

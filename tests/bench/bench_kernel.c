@@ -42,6 +42,20 @@ static int transition(void *ctx, const uint8_t *ub, lkf_sparse_t *F, double *Q, 
     return 0;
 }
 
+/* Peak resident set of this program image: VmHWM from /proc/self/status
+ * (getrusage's ru_maxrss would include the parent's pages when started by
+ * fork + exec, e.g. from Python). */
+static long peak_rss_kb(void)
+{
+    char line[256]; long kb = -1;
+    FILE *f = fopen("/proc/self/status", "r");
+    if (!f) return -1;
+    while (fgets(line, sizeof line, f))
+        if (strncmp(line, "VmHWM:", 6) == 0) { kb = atol(line + 6); break; }
+    fclose(f);
+    return kb;
+}
+
 int main(int argc, char **argv)
 {
     static aidnav_file_t fs; static lkf_rts_t ws; static model_t m;
@@ -51,7 +65,7 @@ int main(int argc, char **argv)
     const float duf[3] = {(float)(v * cos(psi) * dt), (float)(v * sin(psi) * dt), 0.0f};
     double sink = 0, t0, t1, t2, t3;
     long n, k, accepted = 0;
-    aidnav_file_header_t h = {0}; lkf_storage_t st; struct rusage ru; uint8_t ub[USER];
+    aidnav_file_header_t h = {0}; lkf_storage_t st; uint8_t ub[USER];
     if (argc == 2 && strcmp(argv[1], "--model") == 0) {
         /* the model matrices, for the Python peer (bench_filterpy.py) */
         double du[3] = {duf[0], duf[1], duf[2]};
@@ -118,9 +132,8 @@ int main(int argc, char **argv)
     }
     t3 = now();
     aidnav_file_close(&fs);
-    getrusage(RUSAGE_SELF, &ru);
     printf("{\"epochs\": %ld, \"forward_s\": %.4f, \"smooth_s\": %.4f, \"read_s\": %.4f, \"epochs_per_s\": %.1f, "
            "\"storage_bytes_per_epoch\": %u, \"peak_rss_kb\": %ld, \"fixes_accepted\": %ld, \"sink\": %.6g}\n",
-           n, t1 - t0, t2 - t1, t3 - t2, (double)n / (t3 - t0), h.record_size, ru.ru_maxrss, accepted, sink);
+           n, t1 - t0, t2 - t1, t3 - t2, (double)n / (t3 - t0), h.record_size, peak_rss_kb(), accepted, sink);
     return 0;
 }

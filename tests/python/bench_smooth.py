@@ -18,18 +18,20 @@ import sys
 import time
 
 
-def run_once(smooth, log, work):
-    args = [str(smooth), str(log), "-o", str(work / "out.lcmlog"), "--csv", str(work / "out.csv"),
+def run_once(smooth, log, work, maxrss):
+    # Through the small maxrss launcher: Linux carries ru_maxrss across exec,
+    # so a child forked from this Python process would report Python's pages.
+    args = [str(maxrss), str(smooth), str(log), "-o", str(work / "out.lcmlog"), "--csv", str(work / "out.csv"),
             "--sbet", str(work / "out.sbet")]
     t = time.perf_counter()
-    p = subprocess.Popen(args, stderr=subprocess.PIPE, text=True)
-    err = p.stderr.read()
-    _, status, ru = os.wait4(p.pid, 0)
+    p = subprocess.run(args, stderr=subprocess.PIPE, text=True)
     wall = time.perf_counter() - t
-    if status != 0:
+    err = p.stderr
+    if p.returncode != 0:
         sys.exit(f"bench-smooth: aidnav-smooth failed: {err}")
     events = int(re.search(r"MB, (\d+) events", err).group(1))
-    return wall, ru.ru_maxrss, events
+    rss = int(re.search(r"maxrss_kb (\d+)", err).group(1))
+    return wall, rss, events
 
 
 def mission(sim, work, seconds):
@@ -46,6 +48,7 @@ def main():
     ap.add_argument("--work", required=True)
     ap.add_argument("--out", required=True)
     ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--maxrss", required=True, help="the build/bench/maxrss launcher")
     a = ap.parse_args()
     b = pathlib.Path(a.bin)
     work = pathlib.Path(a.work)
@@ -53,7 +56,7 @@ def main():
     res = {}
     for hours in (1, 6):
         log = mission(b / "aidnav-sim", work, hours * 3600)
-        runs = [run_once(b / "aidnav-smooth", log, work) for _ in range(a.runs)]
+        runs = [run_once(b / "aidnav-smooth", log, work, a.maxrss) for _ in range(a.runs)]
         wall = statistics.median(r[0] for r in runs)
         res[hours] = dict(wall_s=wall, peak_rss_kb=max(r[1] for r in runs), events=runs[0][2],
                           input_bytes=log.stat().st_size)
