@@ -125,7 +125,10 @@ class RunError(Exception):
 
 
 def _run(cmd, seed):
-    p = subprocess.run([str(c) for c in cmd], capture_output=True, text=True)
+    try:
+        p = subprocess.run([str(c) for c in cmd], capture_output=True, text=True)
+    except OSError as e:
+        raise RunError(f"seed {seed}: {cmd[0]}: cannot run: {e.strerror}") from None
     if p.returncode != 0:
         err = (p.stderr.strip().splitlines() or ["(no message)"])[-1]
         raise RunError(f"seed {seed}: {pathlib.Path(cmd[0]).name} exited {p.returncode}: {err}")
