@@ -137,6 +137,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="compass bias step of DEG from TIME s on (repeatable)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="change an error-model or motion parameter (list below)")
+    p.add_argument("--can-dump", metavar="F",
+                   help="also write the vehicle's sensors as a CAN dump per fixtures/can/aidnav_vehicle.dbc "
+                        "(format by suffix: .log candump -L, .asc, .blf, .trc, .csv; docs/CAN-SERIAL.md)")
+    p.add_argument("--serial-dump", metavar="F",
+                   help="also write the vessel's telegrams (GGA, HDT, PSIMSSB) for the fixes as a serial dump "
+                        "(docs/CAN-SERIAL.md)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     return p
 
@@ -205,7 +211,7 @@ def main(argv=None) -> int:
     plan.compass_steps += [(t, math.radians(d)) for t, d in args.compass_step]
     if args.gross_outliers is not None:
         plan.outlier_fraction = args.gross_outliers
-    for path in [args.output] + ([args.vessel_log] if args.vessel_log else []):
+    for path in [args.output] + [x for x in (args.vessel_log, args.can_dump, args.serial_dump) if x]:
         d = os.path.dirname(os.path.abspath(path))
         if not os.path.isdir(d):
             print(f"aidnav-sim: {path}: directory {d} does not exist", file=sys.stderr)
@@ -221,6 +227,20 @@ def main(argv=None) -> int:
             sys.stderr.write("\n")
         print(f"aidnav-sim: cannot write the log: {e}", file=sys.stderr)
         return 1
+    if args.can_dump or args.serial_dump:
+        import aidnav_dumps   # python-can, cantools: only when asked for
+        try:
+            if args.can_dump:
+                progress("writing the CAN dump")
+                aidnav_dumps.write_can_dump(args.output, args.can_dump)
+            if args.serial_dump:
+                progress("writing the serial dump")
+                aidnav_dumps.write_serial_dump(args.vessel_log or args.output, args.serial_dump)
+        except (ValueError, OSError) as e:
+            if show:
+                sys.stderr.write("\n")
+            print(f"aidnav-sim: cannot write the dump: {e}", file=sys.stderr)
+            return 3
     if show:
         total = sum(counts.values())
         sys.stderr.write(f"\raidnav-sim: {args.scenario}, {plan.duration_s:.0f} s, {total} events, "

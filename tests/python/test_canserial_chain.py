@@ -99,11 +99,9 @@ def test_end_to_end_from_raw_dumps_gives_the_same_smoothed_track(tmp_path):
     if missing:
         pytest.skip(f"{', '.join(missing)} not built: the end-to-end comparison needs them")
     direct = tmp_path / "direct.lcmlog"
-    tool("sim", "--scenario", "paper", "--seed", "3", "--duration", "400", "-o", direct, "--quiet")
-    env = dict(os.environ, PYTHONPATH=f"{REPO}/build/lcmgen/python:{REPO}/tools")
-    subprocess.run([sys.executable, os.path.join(REPO, "tools", "aidnav_dumps.py"), direct,
-                    "--can-dump", tmp_path / "vehicle.blf", "--serial-dump", tmp_path / "vessel.dump"],
-                   check=True, env=env)
+    # the simulator writes the raw dumps beside the direct log (issue: aidnav-sim --can-dump --serial-dump)
+    tool("sim", "--scenario", "paper", "--seed", "3", "--duration", "400", "-o", direct, "--quiet",
+         "--can-dump", tmp_path / "vehicle.blf", "--serial-dump", tmp_path / "vessel.dump")
     tool("can2lcm", tmp_path / "vehicle.blf", "-o", tmp_path / "vehicle.lcmlog")
     tool("serial2lcm", tmp_path / "vessel.dump", "-o", tmp_path / "vessel.lcmlog")
     r = tool("fixcombine", tmp_path / "vessel.lcmlog", "-o", tmp_path / "fixes.lcmlog")

@@ -170,6 +170,29 @@ def test_unwritable_output_is_a_one_line_error_not_usage(tmp_path):
     assert len(p.stderr.strip().splitlines()) == 1 and "no" in p.stderr
 
 
+def test_can_and_serial_dumps_are_written_beside_the_log(tmp_path):
+    """--can-dump / --serial-dump (the CAN/serial chain's input; the whole
+    chain is compared in test_canserial_chain.py): the dumps hold every
+    vehicle sample and every fix of the log."""
+    log = tmp_path / "m.lcmlog"
+    run_sim("--scenario", "paper", "--seed", 2, "--duration", 30, "-o", log, "--quiet",
+            "--can-dump", tmp_path / "v.log", "--serial-dump", tmp_path / "s.dump")
+    lg = Log(log)
+    frames = (tmp_path / "v.log").read_text().splitlines()
+    # one frame per heading, DVL and depth sample, three per MRU sample (DBC)
+    expect = 3 * len(lg.msgs["ATTITUDE"]) + len(lg.msgs["HEADING"]) + len(lg.msgs["DVL"]) + len(lg.msgs["DEPTH"])
+    assert len(frames) == expect
+    lines = (tmp_path / "s.dump").read_text().splitlines()
+    assert sum(" $PSIMSSB," in ln for ln in lines) == len(lg.msgs["POSITION_FIX"])
+
+
+def test_a_dump_of_unknown_format_is_a_one_line_error(tmp_path):
+    p = run_sim("--scenario", "paper", "--duration", 5, "-o", tmp_path / "m.lcmlog", "--quiet",
+                "--can-dump", tmp_path / "v.xyz", check=False)
+    assert p.returncode == 3
+    assert len(p.stderr.strip().splitlines()) == 1 and "v.xyz" in p.stderr
+
+
 def test_error_model_defaults_are_those_of_model_md_section_9():
     """The filter's defaults (docs/MODEL.md §9, DESIGN.md's table), so that a
     Monte Carlo of the filter over simulated logs is consistent."""
