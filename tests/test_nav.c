@@ -130,6 +130,72 @@ static void filter_recovers_after_a_run_of_rejections(void **st)
     assert_true(fabs(FILT[k].north - (TRN[k] + 60)) < 5.0);
 }
 
+/* Exact discretisation: asking for more outputs (propagate-only steps
+ * every 0.1 s between 1 Hz measurements) changes no estimate at the
+ * measurement times beyond rounding. */
+typedef struct { int64_t t[4000]; double n[4000], e[4000], h[4000], sn[4000], sh[4000]; long k; } meas_sol_t;
+static meas_sol_t MS[2];
+static int ms_run;
+static void at_measurements(void *ctx, const aidnav_t *nav, const tm_event_t *ev)
+{
+    meas_sol_t *m = &MS[ms_run];
+    aidnav_solution_t s;
+    (void)ctx;
+    if (ev->kind != 4 || !nav->initialised || m->k >= 4000) return;
+    aidnav_solution(nav, &s);
+    m->t[m->k] = s.utime; m->n[m->k] = s.north; m->e[m->k] = s.east; m->h[m->k] = s.heading;
+    m->sn[m->k] = s.sigma_north; m->sh[m->k] = s.sigma_heading; m->k++;
+}
+
+static void compare_output_rates(int second_order, double tol_abs, double tol_per_m, double tol_heading)
+{
+    tm_config_t tc; aidnav_config_t cfg; aidnav_mem_t m; lkf_storage_t s; long k;
+    uint64_t steps[2];
+    for (ms_run = 0; ms_run < 2; ms_run++) {
+        tm_config_default(&tc); aidnav_config_default(&cfg);
+        tc.duration = 1200; tc.noise = 0; tc.roll_pitch_motion = 0;    /* constant velocity per leg */
+        tc.compass_div = 50;                                            /* compass and fixes at 1 Hz */
+        cfg.model.compass_interval = 1.0;
+        cfg.second_order = second_order;
+        cfg.max_step = ms_run == 0 ? 10.0 : 0.09;                       /* B: a step at every 0.1 s between */
+        memset(&MS[ms_run], 0, sizeof MS[ms_run]);
+        aidnav_mem_init(&m, BUF, sizeof BUF); s = aidnav_mem_storage(&m);
+        aidnav_init(&NAV, &cfg, &s);
+        assert_int_equal(tm_run(&tc, &NAV, at_measurements, NULL), 0);
+        steps[ms_run] = NAV.count.steps;
+    }
+    assert_true(steps[1] > 4 * steps[0]);         /* B really took the extra steps */
+    assert_int_equal(MS[0].k, MS[1].k);
+    for (k = 0; k < MS[0].k; k++) {
+        const double dist = tc.speed * (double)(MS[0].t[k] - MS[0].t[0]) * 1e-6;
+        const double tol = tol_abs + tol_per_m * dist;
+        if (getenv("AIDNAV_TEST_VERBOSE") && (k < 4 || k % 100 == 0))
+            printf("second_order %d k %ld dn %.3g de %.3g dh %.3g dsn %.3g dsh %.3g\n", second_order, k,
+                   MS[0].n[k] - MS[1].n[k], MS[0].e[k] - MS[1].e[k], MS[0].h[k] - MS[1].h[k],
+                   MS[0].sn[k] / MS[1].sn[k] - 1.0, MS[0].sh[k] / MS[1].sh[k] - 1.0);
+        assert_true(MS[0].t[k] == MS[1].t[k]);
+        assert_true(fabs(MS[0].n[k] - MS[1].n[k]) < tol && fabs(MS[0].e[k] - MS[1].e[k]) < tol);
+        assert_true(fabs(remainder(MS[0].h[k] - MS[1].h[k], 2 * TM_PI)) < tol_heading);
+        assert_true(fabs(MS[0].sn[k] / MS[1].sn[k] - 1.0) < 1e-6 && fabs(MS[0].sh[k] / MS[1].sh[k] - 1.0) < 1e-6);
+    }
+}
+
+static void results_do_not_depend_on_how_often_outputs_are_requested(void **st)
+{
+    (void)st;
+    /* The linear model is exact for any step grid: only the float32
+     * increments differ (measured: 7e-9 m per metre travelled, the float
+     * rounding of the 0.1 s sub-step increments); bounded at 1e-7 m/m. */
+    compare_output_rates(0, 1e-6, 1e-7, 1e-8);
+    /* The second-order compass term (MODEL.md §5) is evaluated with E[c^2]
+     * at the start of each step, which drifts by about Q_cc between
+     * sub-steps: a grid dependence of (1/2) dP_cc per metre travelled,
+     * about 2e-7 m/m here; bounded at 1e-6 m per metre.  Through the fixes
+     * and the heading/position correlations after the turn it reaches the
+     * heading at up to 4e-7 rad over the run; bounded at 1e-6 rad. */
+    compare_output_rates(1, 1e-6, 1e-6, 1e-6);
+}
+
 static void bad_samples_return_a_status_and_leave_the_state_byte_identical(void **st)
 {
     static aidnav_t before;
@@ -251,6 +317,7 @@ int main(void)
         cmocka_unit_test(smoothed_sigma_peaks_in_the_middle_of_a_fix_dropout),
         cmocka_unit_test(gross_outlier_is_rejected_and_counted),
         cmocka_unit_test(filter_recovers_after_a_run_of_rejections),
+        cmocka_unit_test(results_do_not_depend_on_how_often_outputs_are_requested),
         cmocka_unit_test(bad_samples_return_a_status_and_leave_the_state_byte_identical),
         cmocka_unit_test(storage_failure_returns_a_status_and_leaves_the_state_byte_identical),
         cmocka_unit_test(foreign_truncated_or_other_config_storage_files_are_rejected),
