@@ -192,7 +192,7 @@ static void results_do_not_depend_on_how_often_outputs_are_requested(void **st)
      * sub-steps: a grid dependence of (1/2) dP_cc per metre travelled,
      * about 2e-7 m/m here; bounded at 1e-6 m per metre.  Through the fixes
      * and the heading/position correlations after the turn it reaches the
-     * heading at up to 4e-7 rad over the run; bounded at 1e-6 rad. */
+     * heading at about 2e-7 rad over the run; bounded at 1e-6 rad. */
     compare_output_rates(1, 1e-6, 1e-6, 1e-6);
 }
 
