@@ -100,6 +100,7 @@ typedef struct {
     lcm_eventlog_t *rec;
     uint64_t recorded;
     int quiet;
+    int closing;                   /* in navd_close: pace the drained epochs */
 } app_t;
 
 static volatile sig_atomic_t g_stop = 0;
@@ -184,6 +185,10 @@ static void on_epoch(void *ctx, const navd_side_t *sd)
     origin_update(a);
     fill_nav(&m, a, &sd->filt, &sd->dr, NAVD_F_LAGGED);
     publish_nav(a, a->lagged_channel, OUT_LAG, &m);
+    /* at shutdown the drain completes L seconds of epochs at once: pace them
+     * so that subscribers' receive queues are not overrun (tried: bursts of
+     * 60 lost half on udpm loopback) */
+    if (a->closing) usleep(1000);
 }
 
 static void publish_due(app_t *a)
@@ -603,7 +608,7 @@ int main(int argc, char **argv)
                 url, lag, a->rate_hz);
     while (!g_stop) {
         int r = lcm_handle_timeout(a->lcm, 20);
-        if (r < 0) {
+        if (r < 0 && !g_stop) {
             fprintf(stderr, "aidnav-navd: LCM receive error; continuing\n");
             usleep(20000);
         }
@@ -631,6 +636,7 @@ int main(int argc, char **argv)
     }
     /* the last messages still queued, then shut down */
     while (lcm_handle_timeout(a->lcm, 0) > 0) {}
+    a->closing = 1;
     int rc = navd_close(&D);
     /* the lagged epochs of the drain went out in navd_close; one last status */
     publish_status(a, mono_us());

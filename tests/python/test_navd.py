@@ -1,0 +1,284 @@
+"""aidnav-navd: hardware-in-the-loop replay (real lcm-logplayer / lcm-logger
+over udpm inside a private network namespace, or the in-process memq://
+variant where namespaces are refused), the fixed lag against the
+aidnav-smooth forward pass, records and restart, robustness."""
+import json
+import math
+import os
+import signal
+import struct
+import subprocess
+import sys
+import time
+import warnings
+
+import numpy as np
+import pytest
+
+import navd_util as u
+from aidnav import attitude_t
+
+NAVD = os.path.join(u.BIN, "aidnav-navd")
+SMOOTH = os.path.join(u.BIN, "aidnav-smooth")
+INPUTS = ("ATTITUDE", "DEPTH", "DVL", "HEADING", "POSITION_FIX")
+FIELDS = [f for f in u.nav_t.__slots__]
+
+
+@pytest.fixture(scope="module")
+def mission(tmp_path_factory):
+    """The fixture mission as it reaches the vehicle (one log in receive
+    order) and aidnav-smooth's result on the two original logs."""
+    d = tmp_path_factory.mktemp("mission")
+    logs = [os.path.join(u.FIXTURE, "vehicle.lcmlog"), os.path.join(u.FIXTURE, "vessel.lcmlog")]
+    merged = d / "in.lcmlog"
+    events = u.merge_by_receive_time(logs, merged)
+    out = d / "smooth.lcmlog"
+    subprocess.run([SMOOTH, *logs, "-o", out, "--csv", d / "smooth.csv", "--quiet"], check=True)
+    return {"dir": d, "logs": logs, "merged": merged, "events": events,
+            "smooth": u.read_events(out), "smooth_csv": (d / "smooth.csv").read_bytes()}
+
+
+def channel_counts(events):
+    c = {}
+    for _, ch, _ in events:
+        c[ch] = c.get(ch, 0) + 1
+    return c
+
+
+def run_memq(log, tmp, *args, speed=8.0, name="memq"):
+    rec, summ = tmp / f"{name}.rec.lcmlog", tmp / f"{name}.json"
+    r = subprocess.run([NAVD, "--lcm-url", "memq://", "--replay", log, "--speed", str(speed),
+                        "--record", rec, "--summary", summ, *args],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    return u.read_events(rec), json.load(open(summ)), r.stderr
+
+
+def run_netns(log, tmp, *args, speed=8.0):
+    rec, summ, err = tmp / "netns.rec.lcmlog", tmp / "netns.json", tmp / "navd.err"
+    argv = " ".join(f"'{a}'" for a in args)
+    script = u.NETNS_SETUP + f"""
+URL='{u.URL}'
+{u.LCM_BIN}/lcm-logger -q -f -l "$URL" {rec} &
+logger=$!
+{NAVD} --lcm-url "$URL" --summary {summ} {argv} 2> {err} &
+navd=$!
+sleep 1
+{u.LCM_BIN}/lcm-logplayer -s {speed} -l "$URL" {log}
+sleep 1
+kill -TERM $navd
+wait $navd
+echo "navd exit $?"
+sleep 0.5
+kill -INT $logger
+wait $logger || true
+"""
+    r = subprocess.run(["unshare", "-n", "bash", "-c", script], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0 and "navd exit 0" in r.stdout, r.stdout + r.stderr + open(err).read()
+    return u.read_events(rec), json.load(open(summ)), open(err).read()
+
+
+def check_against_smooth(mission, rec, summ, records_dir, tmp):
+    played = channel_counts(mission["events"])
+    got = channel_counts(rec)
+    # every message accounted for: played = received by the logger = counted by navd
+    for ch in INPUTS:
+        assert got.get(ch, 0) == played[ch], ch
+        assert summ["messages"][ch] == played[ch], ch
+        assert summ["late_dropped"][ch] == 0, ch
+    assert summ["malformed"] == summ["wrong_fingerprint"] == summ["refused"] == 0
+    assert summ["ring_overflow"] == 0
+    assert got.get("NAV_FILTERED", 0) == summ["published"]["NAV_FILTERED"]
+    assert got.get("NAV_FILTERED_LAGGED", 0) == summ["published"]["lagged"]
+    assert got.get("NAVD_STATUS", 0) == summ["published"]["NAVD_STATUS"] >= 1
+
+    # the lagged filter is the post-processing forward pass, bit for bit
+    ref = u.nav_messages(mission["smooth"], "NAV_FILTERED")
+    lag = u.nav_messages(rec, "NAV_FILTERED_LAGGED")
+    assert len(lag) == len(ref) == summ["records"] == 2400
+    for (_, a), (_, b) in zip(lag, ref):
+        for f in FIELDS:
+            va, vb = getattr(a, f), getattr(b, f)
+            if f == "flags":
+                assert va & 0xFFFF0000 == 1 << 19     # NAVD_F_LAGGED
+                va &= 0xFFFF
+            assert va == vb, (f, a.utime, va, vb)
+
+    # the real-time solution: on the message-time grid, within 3 sigma of
+    # the forward pass (it lacks only the fixes still in flight)
+    rt = [m for _, m in u.nav_messages(rec, "NAV_FILTERED")]
+    t = np.array([m.utime for m in rt])
+    assert np.all(np.diff(t) == 100_000)
+    span = (ref[-1][1].utime - t[0]) / 1e6
+    assert abs(len(rt) - span * 10) <= 2
+    rt_t = np.array([m.utime for _, m in ref])
+    for comp, sig in (("north_m", "sigma_north_m"), ("east_m", "sigma_east_m")):
+        d = np.array([getattr(m, comp) for m in rt]) - np.interp(
+            t, rt_t, [getattr(m, comp) for _, m in ref])
+        s = np.array([getattr(m, sig) for m in rt])
+        assert np.all(np.abs(d) <= 3 * s), (comp, np.max(np.abs(d) / s))
+        assert np.median(np.abs(d) / s) < 0.5
+    h_ref = np.interp(t, rt_t, np.unwrap([m.heading_rad for _, m in ref]))
+    dh = (np.array([m.heading_rad for m in rt]) - h_ref + math.pi) % (2 * math.pi) - math.pi
+    assert np.all(np.abs(dh) <= 3 * np.array([m.sigma_heading_rad for m in rt]))
+    assert all(m.flags & (1 << 16) for m in rt)       # NAVD_F_REALTIME
+    assert not any(m.flags & (1 << 17) for m in rt)   # never silent
+
+    # aidnav-smooth --records: the backward pass only, same smoothed output
+    out = tmp / "fromrecords.lcmlog"
+    r = subprocess.run([SMOOTH, "--records", records_dir, "-o", out, "--csv", tmp / "r.csv"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert (tmp / "r.csv").read_bytes() == mission["smooth_csv"]
+    assert "navd stopped cleanly" in r.stderr
+
+
+def test_hil_replay_with_the_real_lcm_logplayer_and_logger(mission, tmp_path):
+    why = u.netns_refused()
+    rd = tmp_path / "records"
+    if why:
+        msg = (f"HIL over udpm needs a private network namespace: {why}. Running the "
+               "in-process memq:// variant instead (never the machine's own network).")
+        warnings.warn(msg)
+        print(msg, file=sys.stderr)
+        rec, summ, _ = run_memq(mission["merged"], tmp_path, "--records", rd)
+    else:
+        rec, summ, _ = run_netns(mission["merged"], tmp_path, "--records", rd, speed=8)
+    check_against_smooth(mission, rec, summ, rd, tmp_path)
+
+
+def test_in_process_memq_variant(mission, tmp_path):
+    rd = tmp_path / "records"
+    rec, summ, _ = run_memq(mission["merged"], tmp_path, "--records", rd, speed=8)
+    assert summ["replayed"] == len(mission["events"])
+    check_against_smooth(mission, rec, summ, rd, tmp_path)
+
+
+def test_restart_resumes_the_records_and_the_forward_pass(mission, tmp_path):
+    ev = mission["events"]
+    cut = ev[len(ev) // 2][0]
+    a, b = tmp_path / "a.lcmlog", tmp_path / "b.lcmlog"
+    u.write_log(a, [e for e in ev if e[0] < cut])
+    u.write_log(b, [e for e in ev if e[0] >= cut])
+    rd = tmp_path / "records"
+    _, s1, _ = run_memq(a, tmp_path, "--records", rd, speed=20, name="a")
+    assert s1["resumed"] == 0
+    _, s2, err = run_memq(b, tmp_path, "--records", rd, speed=20, name="b")
+    assert s2["resumed"] == 1 and "resumed" in err
+    # counters continue over the restart; nothing late: the ring was checkpointed
+    for ch in INPUTS:
+        assert s2["messages"][ch] == channel_counts(ev)[ch]
+        assert s2["late_dropped"][ch] == 0
+    r = subprocess.run([SMOOTH, "--records", rd, "-o", tmp_path / "o.lcmlog", "--csv",
+                        tmp_path / "r.csv", "--quiet"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "r.csv").read_bytes() == mission["smooth_csv"]
+
+
+def test_sigterm_flushes_the_records_and_exits_0(mission, tmp_path):
+    rd = tmp_path / "records"
+    p = subprocess.Popen([NAVD, "--lcm-url", "memq://", "--replay", mission["merged"],
+                          "--speed", "20", "--records", rd, "--summary", tmp_path / "s.json"],
+                         stderr=subprocess.PIPE, text=True)
+    time.sleep(4)
+    p.send_signal(signal.SIGTERM)
+    err = p.communicate(timeout=30)[1]
+    assert p.returncode == 0, err
+    s = json.load(open(tmp_path / "s.json"))
+    assert 0 < s["records"] < 2400
+    r = subprocess.run([SMOOTH, "--records", rd, "-o", tmp_path / "o.lcmlog"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert f"{s['records']} NAV_SMOOTHED" in r.stderr
+
+
+def test_keeps_publishing_through_silence_with_growing_sigma(mission, tmp_path):
+    ev = [e for e in mission["events"] if e[0] < mission["events"][0][0] + 60_000_000]
+    t_end = ev[-1][0]
+    # a message on another channel 40 s later ends the replay after the silence
+    log = tmp_path / "silence.lcmlog"
+    u.write_log(log, ev + [(t_end + 40_000_000, "KEEPALIVE", b"x")])
+    rec, s, _ = run_memq(log, tmp_path, "--silence", "0.5", speed=10)
+    assert s["other_messages"] == 1
+    last_in = max(attitude_t.decode(d).utime for _, c, d in ev if c == "ATTITUDE")
+    rt = [m for _, m in u.nav_messages(rec, "NAV_FILTERED")]
+    quiet = [m for m in rt if m.utime > last_in + 1_000_000]
+    # silence: 4 s of wall time at 1x message time, published at 10 Hz
+    assert len(quiet) >= 20
+    assert all(m.flags & (1 << 17) for m in quiet)          # NAVD_F_SILENCE
+    assert all(m.flags & (1 << 6) for m in quiet)           # AIDNAV_F_NO_ATTITUDE
+    sig = [m.sigma_north_m for m in quiet]
+    assert all(b >= a for a, b in zip(sig, sig[1:])) and sig[-1] > sig[0]
+    st = u.status_messages(rec)
+    assert any(m.flags & 2 for _, m in st)                   # NAVD_S_SILENCE
+
+
+def test_malformed_and_foreign_messages_are_counted_not_fatal(mission, tmp_path):
+    ev = list(mission["events"][:3000])
+    t = ev[100][0]
+    att = next(d for _, c, d in ev if c == "ATTITUDE")
+    bad = [(t, "DVL", att),                          # attitude_t on DVL: wrong fingerprint
+           (t, "HEADING", b"\x00" * 5),              # shorter than a fingerprint
+           (t, "ATTITUDE", att[:-3]),                # right fingerprint, short
+           (t, "POSITION_FIX", att + b"xx"),         # wrong fingerprint, long
+           (t, "SOMETHING_ELSE", b"hello")]
+    log = tmp_path / "bad.lcmlog"
+    u.write_log(log, ev[:101] + bad + ev[101:])
+    rec, s, err = run_memq(log, tmp_path, speed=20)
+    assert s["wrong_fingerprint"] == 3
+    assert s["malformed"] == 1
+    assert s["other_messages"] == 1
+    good = channel_counts(ev)
+    for ch in INPUTS:
+        assert s["messages"][ch] == good.get(ch, 0)
+    assert "fingerprint" in err and "malformed" in err
+    assert s["published"]["lagged"] > 0
+
+
+def test_fixes_older_than_the_lag_are_counted_and_dropped(mission, tmp_path):
+    rec, s, _ = run_memq(mission["merged"], tmp_path, "--lag", "3", speed=20)
+    fix = u.nav_t  # noqa: F841 (types loaded)
+    from aidnav import position_fix_t
+    delays = [(ts - position_fix_t.decode(d).utime) / 1e6 for ts, c, d in mission["events"]
+              if c == "POSITION_FIX"]
+    # the lag is measured against the newest attitude utime (50 Hz): within 20 ms
+    lo = sum(1 for x in delays if x > 3.02)
+    hi = sum(1 for x in delays if x > 2.98)
+    assert 0 < lo <= s["late_dropped"]["POSITION_FIX"] <= hi
+    assert s["late_dropped"]["ATTITUDE"] == 0
+
+
+def test_usage_and_bad_input(tmp_path, mission):
+    assert subprocess.run([NAVD, "--help"], capture_output=True).returncode == 0
+    r = subprocess.run([NAVD, "--bogus"], capture_output=True, text=True)
+    assert r.returncode == 2 and "unknown option" in r.stderr
+    r = subprocess.run([NAVD, "--lag", "-1"], capture_output=True, text=True)
+    assert r.returncode == 2
+    cfg = tmp_path / "bad.ini"
+    cfg.write_text("[model]\nno_such_key = 1\n")
+    r = subprocess.run([NAVD, "--config", cfg], capture_output=True, text=True)
+    assert r.returncode == 1 and "line 2" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    # a checkpoint written with another configuration is refused, --fresh starts anew
+    rd = tmp_path / "rd"
+    run_memq(mission["merged"], tmp_path, "--records", rd, speed=100, name="x")
+    other = tmp_path / "other.ini"
+    other.write_text("[navigator]\ndeclination_deg = 3\n")
+    r = subprocess.run([NAVD, "--lcm-url", "memq://", "--records", rd, "--config", other],
+                       capture_output=True, text=True, timeout=30)
+    assert r.returncode == 1 and "navd.ckpt" in r.stderr and "configuration" in r.stderr
+    r = subprocess.run([SMOOTH, "--records", rd, "--config", other, "-o", tmp_path / "o.lcmlog"],
+                       capture_output=True, text=True)
+    assert r.returncode == 1 and "nav.store" in r.stderr and "--config" in r.stderr
+    r = subprocess.run([SMOOTH, "--records", rd, mission["merged"], "-o", tmp_path / "o.lcmlog"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    r = subprocess.run([SMOOTH, "--records", tmp_path / "none", "-o", tmp_path / "o.lcmlog"],
+                       capture_output=True, text=True)
+    assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
+    p = subprocess.Popen([NAVD, "--lcm-url", "memq://", "--records", rd, "--config", other,
+                          "--fresh"], stderr=subprocess.PIPE, text=True)
+    time.sleep(1)
+    p.send_signal(signal.SIGTERM)
+    assert p.wait(timeout=30) == 0
+    assert (rd / "nav.store.prev").exists() and (rd / "navd.ckpt.prev").exists()
