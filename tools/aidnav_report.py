@@ -493,8 +493,8 @@ def fig_heading_sigma(m, title, path):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(loc="upper right", fontsize=8)
     ratio = np.degrees(m.compass_sigma) / np.degrees(np.mean(sm.sigma_heading))
-    ax.set_title(f"{title}: heading estimation uncertainty (Gade & Jalving Fig. 7); "
-                 f"compass / mean smoothed sigma = {ratio:.1f}")
+    ax.set_title(f"{title}: heading estimation uncertainty (Gade & Jalving Fig. 7)\n"
+                 f"compass sigma / mean smoothed sigma = {ratio:.1f}", fontsize=10)
     fig.tight_layout()
     return _finish(fig, path)
 
