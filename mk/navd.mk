@@ -5,10 +5,7 @@
 # Tests: tests/python/test_navd.py; docs/NAVD.md.
 
 NAVD_DIR := $(BUILD)/navd
-# The core's sample structs are being renamed to aidnav_*_in_t: until
-# lib/aidnav.h has the new names, tools/navd.h maps them (remove then).
-NAVD_COMPAT := $(if $(shell grep -l aidnav_attitude_in_t lib/aidnav.h 2>/dev/null),,-DNAVD_OLD_CORE_NAMES)
-NAVD_CFLAGS = $(SMOOTH_CFLAGS) $(NAVD_COMPAT)
+NAVD_CFLAGS = $(SMOOTH_CFLAGS)
 # (fragments are read in name order: mk/smooth.mk comes later, so its paths
 # are spelled out here for the prerequisites)
 NAVD_SMOOTH := $(BUILD)/smooth

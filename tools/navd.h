@@ -22,17 +22,6 @@
 #include "navd_records.h"
 #include "smooth_decode.h"         /* SK_* kinds, in the merge's tie order */
 
-/* The core's sample structs are being renamed to *_in_t (they clashed with
- * lcm-gen's names); mk/navd.mk defines NAVD_OLD_CORE_NAMES while lib/aidnav.h
- * still has the old names.  Remove this block once the rename has landed. */
-#ifdef NAVD_OLD_CORE_NAMES
-typedef aidnav_attitude_in_t aidnav_attitude_in_t;
-typedef aidnav_heading_in_t aidnav_heading_in_t;
-typedef aidnav_dvl_in_t aidnav_dvl_in_t;
-typedef aidnav_depth_in_t aidnav_depth_in_t;
-typedef aidnav_fix_in_t aidnav_fix_in_t;
-#endif
-
 /* Input ring capacity (samples, compile time): 120 s of the nominal 67 Hz
  * input; it must hold lag x input rate.  When it is full the oldest sample
  * is fed early (counted as ring_overflow): the lag shrinks, nothing is lost. */
