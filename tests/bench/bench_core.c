@@ -19,32 +19,11 @@
 
 #include "aidnav.h"
 #include "aidnav_store_file.h"
+#include "bench_util.h"
 
-static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec; }
-static uint64_t rs = 0x2545F4914F6CDD1Dull;
-static double nrand(void)
-{
-    /* sum of 4 uniforms, scaled: cheap, deterministic, unit variance */
-    double s = 0; int i;
-    for (i = 0; i < 4; i++) { rs ^= rs << 13; rs ^= rs >> 7; rs ^= rs << 17; s += (double)(rs >> 11) / 9007199254740992.0; }
-    return (s - 2.0) * 1.7320508075688772;
-}
 static double sink;
 static int consume(void *ctx, const aidnav_solution_t *s) { (void)ctx; sink += s->north + s->sigma_north; return 0; }
 
-/* Peak resident set of this program image: VmHWM from /proc/self/status
- * (getrusage's ru_maxrss would include the parent's pages when started by
- * fork + exec, e.g. from Python). */
-static long peak_rss_kb(void)
-{
-    char line[256]; long kb = -1;
-    FILE *f = fopen("/proc/self/status", "r");
-    if (!f) return -1;
-    while (fgets(line, sizeof line, f))
-        if (strncmp(line, "VmHWM:", 6) == 0) { kb = atol(line + 6); break; }
-    fclose(f);
-    return kb;
-}
 
 int main(int argc, char **argv)
 {
@@ -60,26 +39,26 @@ int main(int argc, char **argv)
     if (aidnav_file_create(&fs, argv[2], &h) != 0) { fprintf(stderr, "%s\n", aidnav_file_error(&fs)); return 1; }
     st = aidnav_file_storage(&fs);
     aidnav_init(&nav, &cfg, &st);
-    t0 = now();
+    t0 = bench_now();
     for (k = 0; k < n; k++) {
         const int64_t ut = 1780300800000000LL + k * 100000LL;
         const double tt = (double)k * 0.1;
-        aidnav_attitude_in_t a = {ut, 0.001 * nrand(), 0.001 * nrand(), {0, 0, 7e-5}};
-        aidnav_dvl_in_t d = {ut, {v + 0.015 * nrand(), 0.015 * nrand(), 0.015 * nrand()}, 1};
-        aidnav_heading_in_t hd = {ut, psi + 0.0175 * nrand()};
+        aidnav_attitude_in_t a = {ut, 0.001 * bench_nrand(), 0.001 * bench_nrand(), {0, 0, 7e-5}};
+        aidnav_dvl_in_t d = {ut, {v + 0.015 * bench_nrand(), 0.015 * bench_nrand(), 0.015 * bench_nrand()}, 1};
+        aidnav_heading_in_t hd = {ut, psi + 0.0175 * bench_nrand()};
         aidnav_attitude(&nav, &a);
         aidnav_dvl(&nav, &d);
         aidnav_heading(&nav, &hd);
         if (k % 10 == 0) {
-            aidnav_fix_in_t f = {ut, lat0 + (v * tt * cos(psi) + 1.5 * nrand()) / RM,
-                              lon0 + (v * tt * sin(psi) + 1.5 * nrand()) / (RN * cos(lat0)), 100, 150, 0, 0};
+            aidnav_fix_in_t f = {ut, lat0 + (v * tt * cos(psi) + 1.5 * bench_nrand()) / RM,
+                              lon0 + (v * tt * sin(psi) + 1.5 * bench_nrand()) / (RN * cos(lat0)), 100, 150, 0, 0};
             aidnav_fix(&nav, &f, NULL);
         }
     }
     aidnav_finish(&nav);
-    t1 = now();
+    t1 = bench_now();
     if (aidnav_smooth(&nav, consume, NULL) != AIDNAV_OK) { fprintf(stderr, "smooth failed: %s\n", aidnav_file_error(&fs)); return 1; }
-    t2 = now();
+    t2 = bench_now();
     aidnav_file_close(&fs);
     {
         FILE *f = fopen(argv[2], "rb"); fseek(f, 0, SEEK_END); size = ftell(f); fclose(f);
@@ -87,7 +66,7 @@ int main(int argc, char **argv)
     printf("{\"epochs\": %ld, \"records\": %llu, \"forward_s\": %.4f, \"smooth_s\": %.4f, \"epochs_per_s\": %.1f, "
            "\"storage_bytes\": %ld, \"storage_bytes_per_epoch\": %.2f, \"peak_rss_kb\": %ld, \"fixes_used\": %llu, \"sink\": %g}\n",
            n, (unsigned long long)aidnav_record_count(&nav), t1 - t0, t2 - t1, (double)n / (t2 - t0),
-           size, (double)(size - (long)AIDNAV_FILE_HEADER_SIZE) / (double)n, peak_rss_kb(),
+           size, (double)(size - (long)AIDNAV_FILE_HEADER_SIZE) / (double)n, bench_peak_rss_kb(),
            (unsigned long long)nav.count.fixes_used, sink);
     return 0;
 }

@@ -23,32 +23,14 @@
 extern "C" {
 #include "nav7.h"
 }
+#include "bench_util.h"
 
 using M7 = Eigen::Matrix<double, 7, 7>;
 using V7 = Eigen::Matrix<double, 7, 1>;
 
-static uint64_t rs = 0x2545F4914F6CDD1Dull;
-static double nrand() {
-    double s = 0;
-    for (int i = 0; i < 4; i++) { rs ^= rs << 13; rs ^= rs >> 7; rs ^= rs << 17; s += (double)(rs >> 11) / 9007199254740992.0; }
-    return (s - 2.0) * 1.7320508075688772;
-}
 
 struct Step { V7 x; M7 P; };
 
-/* Peak resident set of this program image: VmHWM from /proc/self/status
- * (getrusage's ru_maxrss would include the parent's pages when started by
- * fork + exec, e.g. from Python). */
-static long peak_rss_kb(void)
-{
-    char line[256]; long kb = -1;
-    FILE *f = fopen("/proc/self/status", "r");
-    if (!f) return -1;
-    while (fgets(line, sizeof line, f))
-        if (strncmp(line, "VmHWM:", 6) == 0) { kb = atol(line + 6); break; }
-    fclose(f);
-    return kb;
-}
 
 int main(int argc, char **argv) {
     if (argc != 2) { std::fprintf(stderr, "usage: bench_eigen_kernel EPOCHS\n"); return 2; }
@@ -79,7 +61,7 @@ int main(int argc, char **argv) {
         const double tt = (double)k * dt;
         if (k > 0) { x = F * x + u; P = F * P * F.transpose() + Q; }
         {   /* heading, Joseph form */
-            const double z = psi + 0.0175 * nrand();
+            const double z = psi + 0.0175 * bench_nrand();
             const V7 PHt = P * hh.transpose();
             const double S = (hh * PHt)(0, 0) + rh;
             const V7 K = PHt / S;
@@ -88,7 +70,7 @@ int main(int argc, char **argv) {
             P = A * P * A.transpose() + K * rh * K.transpose();
         }
         if (k % 10 == 0) {
-            const Eigen::Vector2d z(v * tt * std::cos(psi) + 1.5 * nrand(), v * tt * std::sin(psi) + 1.5 * nrand());
+            const Eigen::Vector2d z(v * tt * std::cos(psi) + 1.5 * bench_nrand(), v * tt * std::sin(psi) + 1.5 * bench_nrand());
             const Eigen::Vector2d nu = z - Hf * x;
             const Eigen::Matrix2d S = Hf * P * Hf.transpose() + Rf;
             Eigen::LLT<Eigen::Matrix2d> llt(S);
@@ -123,6 +105,6 @@ int main(int argc, char **argv) {
     std::printf("{\"epochs\": %ld, \"forward_s\": %.4f, \"smooth_s\": %.4f, \"epochs_per_s\": %.1f, "
                 "\"history_bytes_per_epoch\": %zu, \"peak_rss_kb\": %ld, \"fixes_accepted\": %ld, \"sink\": %.6g}\n",
                 n, std::chrono::duration<double>(t1 - t0).count(), std::chrono::duration<double>(t2 - t1).count(),
-                (double)n / s, sizeof(Step), peak_rss_kb(), accepted, sink);
+                (double)n / s, sizeof(Step), bench_peak_rss_kb(), accepted, sink);
     return 0;
 }

@@ -18,20 +18,13 @@
 #include <time.h>
 
 #include "aidnav_store_file.h"
+#include "bench_util.h"
 #include "lkf.h"
 #include "nav7.h"
 
 #define USER 20
 typedef struct { nav7_const_t mc; nav7_cache_t cache; } model_t;
 
-static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec; }
-static uint64_t rs = 0x2545F4914F6CDD1Dull;
-static double nrand(void)
-{
-    double s = 0; int i;
-    for (i = 0; i < 4; i++) { rs ^= rs << 13; rs ^= rs >> 7; rs ^= rs << 17; s += (double)(rs >> 11) / 9007199254740992.0; }
-    return (s - 2.0) * 1.7320508075688772;
-}
 /* user bytes: float du[3], float dt */
 static void enc(uint8_t *ub, const float du[3], float dt) { memcpy(ub, du, 12); memcpy(ub + 12, &dt, 4); memset(ub + 16, 0, 4); }
 static int transition(void *ctx, const uint8_t *ub, lkf_sparse_t *F, double *Q, double *u)
@@ -42,19 +35,6 @@ static int transition(void *ctx, const uint8_t *ub, lkf_sparse_t *F, double *Q, 
     return 0;
 }
 
-/* Peak resident set of this program image: VmHWM from /proc/self/status
- * (getrusage's ru_maxrss would include the parent's pages when started by
- * fork + exec, e.g. from Python). */
-static long peak_rss_kb(void)
-{
-    char line[256]; long kb = -1;
-    FILE *f = fopen("/proc/self/status", "r");
-    if (!f) return -1;
-    while (fgets(line, sizeof line, f))
-        if (strncmp(line, "VmHWM:", 6) == 0) { kb = atol(line + 6); break; }
-    fclose(f);
-    return kb;
-}
 
 int main(int argc, char **argv)
 {
@@ -96,7 +76,7 @@ int main(int argc, char **argv)
     h.record_size = (uint32_t)lkf_record_size(NAV7_N, USER); h.n = NAV7_N; h.user_bytes = USER; h.config_hash = 1;
     if (aidnav_file_create(&fs, argv[2], &h) != 0) { fprintf(stderr, "%s\n", aidnav_file_error(&fs)); return 1; }
     st = aidnav_file_storage(&fs);
-    t0 = now();
+    t0 = bench_now();
     enc(ub, (const float[3]){0, 0, 0}, 0.0f);
     for (k = 0; k < n; k++) {
         const double tt = (double)k * dt;
@@ -108,11 +88,11 @@ int main(int argc, char **argv)
             lkf_predict(&kf, &F, Q, u);
         }
         {   /* heading: z = psi + c_psi + w */
-            const double z = psi + 0.0175 * nrand();
+            const double z = psi + 0.0175 * bench_nrand();
             lkf_update_scalar(&kf, &hh, z, 0.0, par.compass_white_sigma * par.compass_white_sigma, NULL);
         }
         if (k % 10 == 0) {   /* fix: gate, then 2-row update */
-            const double z[2] = {v * tt * cos(psi) + 1.5 * nrand(), v * tt * sin(psi) + 1.5 * nrand()};
+            const double z[2] = {v * tt * cos(psi) + 1.5 * bench_nrand(), v * tt * sin(psi) + 1.5 * bench_nrand()};
             const double R[4] = {1.69, 0, 0, 1.69};
             double nis;
             if (lkf_innovation(&kf, 2, Hf, z, NULL, R, NULL, NULL, &nis) == LKF_OK && nis < 13.8155) {
@@ -122,18 +102,18 @@ int main(int argc, char **argv)
         }
     }
     lkf_store(&kf, &st, (uint64_t)(n - 1), ub, USER);
-    t1 = now();
+    t1 = bench_now();
     if (lkf_smooth(&ws, &st, NAV7_N, USER, (uint64_t)n, transition, &m) != LKF_OK) { fprintf(stderr, "smooth failed\n"); return 1; }
-    t2 = now();
+    t2 = bench_now();
     for (k = 0; k < n; k++) {
         double xs[NAV7_N], Ps[NAV7_N * NAV7_N];
         lkf_load(&st, NAV7_N, USER, (uint64_t)k, xs, Ps, NULL);
         sink += xs[0] + Ps[0];
     }
-    t3 = now();
+    t3 = bench_now();
     aidnav_file_close(&fs);
     printf("{\"epochs\": %ld, \"forward_s\": %.4f, \"smooth_s\": %.4f, \"read_s\": %.4f, \"epochs_per_s\": %.1f, "
            "\"storage_bytes_per_epoch\": %u, \"peak_rss_kb\": %ld, \"fixes_accepted\": %ld, \"sink\": %.6g}\n",
-           n, t1 - t0, t2 - t1, t3 - t2, (double)n / (t3 - t0), h.record_size, peak_rss_kb(), accepted, sink);
+           n, t1 - t0, t2 - t1, t3 - t2, (double)n / (t3 - t0), h.record_size, bench_peak_rss_kb(), accepted, sink);
     return 0;
 }
