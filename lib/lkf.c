@@ -3,7 +3,8 @@
  * Contract in lkf.h.  References: Gelb, Applied Optimal Estimation (1974),
  * Table 4.2-1 (discrete Kalman filter) and Table 5.2-2 (RTS smoother);
  * Bierman, Factorization Methods (1977) for the Joseph form of a scalar
- * update.
+ * update; Golub & Van Loan, Matrix Computations (4th ed.), §4.1 for the
+ * LDL' factorisation of the RTS solve.
  */
 #include "lkf.h"
 
@@ -27,128 +28,249 @@ static int finite(double v) { return v - v == 0.0; }
 
 /*
  * All matrices are LKF_NMAX x LKF_NMAX with the states beyond n ("padding")
- * kept exactly zero (lkf_init and unpack zero them, and every operation
- * below maps zero padding to zero padding).  The kernels therefore loop
- * over the full width W = LKF_NMAX with constant bounds: the compiler
- * unrolls and vectorises them (two 4-wide vectors per row at W = 8), and
- * the padding costs W/n more flops but no control flow.
+ * kept exactly zero (lkf_init and the record unpacking zero them, and every
+ * operation below maps zero padding to zero padding).  A row is handled as
+ * a whole: W / VL vectors of VL doubles (GNU vector extension, VL = 4: two
+ * AVX2 registers per row at W = 8; VL = 1, plain doubles, elsewhere), with
+ * constant bounds, so the kernels unroll completely and keep their
+ * accumulators in registers.  Padding columns cost flops but no control
+ * flow; padding ROWS contribute exact zeros, so the row loops may stop at
+ * n: they run to `nr`, which is n when n == LKF_FAST_N (a compile-time
+ * constant, everything unrolled) and W otherwise (the generic path).  The
+ * two give bit-identical results.
  */
 #define W LKF_NMAX
-typedef double lkf_mat_t[W][W];
+/* Targets with SIMD for doubles only: elsewhere (e.g. Cortex-M7) GCC would
+ * emulate the vectors through the stack. */
+#if defined(__GNUC__) && (LKF_NMAX % 4 == 0) && !defined(LKF_NO_VECTOR) && \
+    (defined(__x86_64__) || defined(__aarch64__))
+typedef double vec_t __attribute__((vector_size(32)));
+typedef double vecu_t __attribute__((vector_size(32), aligned(8), may_alias));
+#define VL 4
+#define VLOAD(p) (*(const vecu_t *)(const void *)(p))
+#define VSTORE(p, v) (*(vecu_t *)(void *)(p) = (v))
+#else
+typedef double vec_t;
+#define VL 1
+#define VLOAD(p) (*(p))
+#define VSTORE(p, v) (*(p) = (v))
+#endif
+#define NV (W / VL)
+typedef struct { vec_t v[NV]; } vrow;
 
-/* all finite?  (a sum of the values is finite unless one is NaN/Inf; a
- * false alarm needs values near 1e308, which are rejected as well) */
+/* Full unrolling and forced inlining of the specialised kernels, except
+ * when optimising for size (the embedded build keeps one generic copy). */
+#if defined(__GNUC__) && !defined(__OPTIMIZE_SIZE__)
+#define LKF_INLINE static inline __attribute__((always_inline))
+#define LKF_SPECIALISE 1
+#elif defined(__GNUC__)
+#define LKF_INLINE static __attribute__((noinline))   /* one frame each */
+#define LKF_SPECIALISE 0
+#else
+#define LKF_INLINE static
+#define LKF_SPECIALISE 0
+#endif
+#if defined(__GNUC__) && !defined(__clang__) && __GNUC__ >= 8 && !defined(__OPTIMIZE_SIZE__)
+#define UNROLL _Pragma("GCC unroll 16")
+#else
+#define UNROLL
+#endif
+/* CALL_N(f, n, args...) calls f(args..., N, NR) with N = n and the row
+ * count NR: constants for n == LKF_FAST_N, (n, W) otherwise. */
+#if LKF_SPECIALISE && LKF_FAST_N >= 1 && LKF_FAST_N <= LKF_NMAX
+#define CALL_N(res, f, n, ...) \
+    do { if ((n) == LKF_FAST_N) res f(__VA_ARGS__, LKF_FAST_N, LKF_FAST_N); \
+         else res f(__VA_ARGS__, (n), W); } while (0)
+#else
+#define CALL_N(res, f, n, ...) do { res f(__VA_ARGS__, (n), W); } while (0)
+#endif
+
+static inline vrow vld(const double *p)
+{
+    vrow r;
+    int k;
+    for (k = 0; k < NV; k++) r.v[k] = VLOAD(p + VL * k);
+    return r;
+}
+static inline void vst(double *p, vrow r)
+{
+    int k;
+    for (k = 0; k < NV; k++) VSTORE(p + VL * k, r.v[k]);
+}
+static inline vrow vzero(void)
+{
+    vrow r;
+    memset(&r, 0, sizeof r);
+    return r;
+}
+/* a + s x, on the vectors from the one holding column c0 on (the others
+ * of a are returned unchanged) */
+static inline vrow vfma_from(vrow a, double s, vrow x, int c0)
+{
+    int k;
+    for (k = c0 / VL; k < NV; k++) a.v[k] += s * x.v[k];
+    return a;
+}
+static inline vrow vfma(vrow a, double s, vrow x) { return vfma_from(a, s, x, 0); }
+static inline vrow vfms_from(vrow a, double s, vrow x, int c0)
+{
+    int k;
+    for (k = c0 / VL; k < NV; k++) a.v[k] -= s * x.v[k];
+    return a;
+}
+/* a + b .* c */
+static inline vrow vfma_vv(vrow a, vrow b, vrow c)
+{
+    int k;
+    for (k = 0; k < NV; k++) a.v[k] += b.v[k] * c.v[k];
+    return a;
+}
+static inline vrow vscale(vrow a, double s)
+{
+    int k;
+    for (k = 0; k < NV; k++) a.v[k] *= s;
+    return a;
+}
+static inline vrow vmul(vrow a, vrow b)
+{
+    int k;
+    for (k = 0; k < NV; k++) a.v[k] *= b.v[k];
+    return a;
+}
+static inline vrow vsub(vrow a, vrow b)
+{
+    int k;
+    for (k = 0; k < NV; k++) a.v[k] -= b.v[k];
+    return a;
+}
+
+/* all finite?  v * 0 is 0 for a finite v and NaN otherwise; four
+ * independent sums keep the check off the critical path. */
 static int all_finite(const double *v, int n)
 {
-    double s = 0.0;
+    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
     int i;
-    for (i = 0; i < n; i++) s += v[i] * 0.0;
-    return s == 0.0;
+    for (i = 0; i + 4 <= n; i += 4) {
+        s0 += v[i] * 0.0;
+        s1 += v[i + 1] * 0.0;
+        s2 += v[i + 2] * 0.0;
+        s3 += v[i + 3] * 0.0;
+    }
+    for (; i < n; i++) s0 += v[i] * 0.0;
+    return (s0 + s1) + (s2 + s3) == 0.0;
 }
 
-/* y += a x over a full row.  With GCC/Clang the row is handled as
- * LKF_NMAX/4 vectors of 4 doubles (GNU vector extension: AVX2 on x86-64-v3,
- * plain scalar code where the target has no such vectors); the portable
- * loop otherwise. */
-#if defined(__GNUC__) && (LKF_NMAX % 4 == 0) && !defined(LKF_NO_VECTOR)
-typedef double lkf_v4_t __attribute__((vector_size(32), aligned(8), may_alias));
-static inline void row_axpy(double *restrict y, double a, const double *restrict x)
-{
-    lkf_v4_t *yv = (lkf_v4_t *)(void *)y;
-    const lkf_v4_t *xv = (const lkf_v4_t *)(const void *)x;
-    int v;
-    for (v = 0; v < LKF_NMAX / 4; v++) yv[v] += a * xv[v];
-}
-static inline void row_scale(double *y, double a)
-{
-    lkf_v4_t *yv = (lkf_v4_t *)(void *)y;
-    int v;
-    for (v = 0; v < LKF_NMAX / 4; v++) yv[v] *= a;
-}
-static inline void row_set(double *restrict y, double a, const double *restrict x)
-{
-    lkf_v4_t *yv = (lkf_v4_t *)(void *)y;
-    const lkf_v4_t *xv = (const lkf_v4_t *)(const void *)x;
-    int v;
-    for (v = 0; v < LKF_NMAX / 4; v++) yv[v] = a * xv[v];
-}
-static inline void row_mul(double *restrict y, const double *a, const double *x)
-{
-    lkf_v4_t *yv = (lkf_v4_t *)(void *)y;
-    const lkf_v4_t *av = (const lkf_v4_t *)(const void *)a, *xv = (const lkf_v4_t *)(const void *)x;
-    int v;
-    for (v = 0; v < LKF_NMAX / 4; v++) yv[v] = av[v] * xv[v];
-}
-static inline void row_sub(double *restrict d, const double *a, const double *b)
-{
-    lkf_v4_t *dv = (lkf_v4_t *)(void *)d;
-    const lkf_v4_t *av = (const lkf_v4_t *)(const void *)a, *bv = (const lkf_v4_t *)(const void *)b;
-    int v;
-    for (v = 0; v < LKF_NMAX / 4; v++) dv[v] = av[v] - bv[v];
-}
-#else
-static void row_axpy(double *restrict y, double a, const double *restrict x)
-{
-    int j;
-    for (j = 0; j < W; j++) y[j] += a * x[j];
-}
-static void row_scale(double *y, double a)
-{
-    int j;
-    for (j = 0; j < W; j++) y[j] *= a;
-}
-static void row_sub(double *restrict d, const double *a, const double *b)
-{
-    int j;
-    for (j = 0; j < W; j++) d[j] = a[j] - b[j];
-}
-static void row_set(double *restrict y, double a, const double *restrict x)
-{
-    int j;
-    for (j = 0; j < W; j++) y[j] = a * x[j];
-}
-static void row_mul(double *restrict y, const double *a, const double *x)
-{
-    int j;
-    for (j = 0; j < W; j++) y[j] = a[j] * x[j];
-}
-#endif
-#define AXPY(y, a, x) row_axpy((y), (a), (x))
+/* Start of row i in a packed upper triangle of an n x n matrix. */
+#define PK0(i, n) ((i) * (n) - (i) * ((i) - 1) / 2)
 
-/*
- * P = F A F' + Q for a sparse F and a symmetric A, with F split into its
- * diagonal d and its off-diagonal entries N (F = diag(d) + N):
- *   G = F A      = d .* A (rows scaled) + sum_N v A[c] into G[r]
- *   P = G F'     = G .* d' (columns scaled) + sum_N v G[., c] into P[., r]
- * so the common case (a diagonal plus a few couplings, the 7-state model
- * has 7 + 3) costs a few row operations and no transpose.  Q is packed
- * (n) and added to the upper triangle, which is then mirrored: P is exactly
- * symmetric.
- */
-static void sandwich(const lkf_sparse_t *F, const double *A /* W x W */,
-                     const double *Q, int n, lkf_mat_t G, lkf_mat_t P)
+/* P[j][i] = P[i][j] for i < j < n: exact symmetry from the upper triangle. */
+LKF_INLINE void mirror_upper(double P[W][W], int n)
 {
-    double d[W] = {0};
-    int e, i, j, q;
-    for (e = 0; e < F->nnz; e++)
-        if (F->row[e] == F->col[e]) d[F->row[e]] += F->val[e];
-    for (i = 0; i < W; i++) row_set(G[i], d[i], A + W * i);
-    for (e = 0; e < F->nnz; e++)
-        if (F->row[e] != F->col[e]) AXPY(G[F->row[e]], F->val[e], A + W * F->col[e]);
-    for (i = 0; i < W; i++) row_mul(P[i], G[i], d);
-    for (e = 0; e < F->nnz; e++)
-        if (F->row[e] != F->col[e]) {
-            const int r = F->row[e], c = F->col[e];
-            const double v = F->val[e];
-            for (i = 0; i < W; i++) P[i][r] += v * G[i][c];
-        }
-    q = 0;
-    for (i = 0; i < n; i++)
-        for (j = i; j < n; j++) {
-            const double v = P[i][j] + Q[q++];
+    int i, j;
+    UNROLL for (i = 0; i < n; i++)
+        UNROLL for (j = i + 1; j < n; j++) P[j][i] = P[i][j];
+}
+
+/* P += Q (packed upper) on the upper triangle, then mirrored. */
+LKF_INLINE void add_packed_mirror(double P[W][W], const double *Q, int n)
+{
+    int i, j;
+    UNROLL for (i = 0; i < n; i++)
+        UNROLL for (j = i; j < n; j++) {
+            const double v = P[i][j] + Q[PK0(i, n) + j - i];
             P[i][j] = v;
             P[j][i] = v;
         }
+}
+
+/* Record payload <-> x (W, zero-padded) and full symmetric P. */
+LKF_INLINE void pack_xp(uint8_t *rec, const double *x, const double *P /* W x W */, int n)
+{
+    int i;
+    memcpy(rec, x, 8u * (size_t)n);
+    UNROLL for (i = 0; i < n; i++)
+        memcpy(rec + 8u * (size_t)(n + PK0(i, n)), P + (W + 1) * i, 8u * (size_t)(n - i));
+}
+/* The padding of x and P is not touched (the caller keeps it zero). */
+LKF_INLINE void unpack_xp(const uint8_t *rec, double *x, double P[W][W], int n)
+{
+    int i;
+    memcpy(x, rec, 8u * (size_t)n);
+    UNROLL for (i = 0; i < n; i++)
+        memcpy(&P[i][i], rec + 8u * (size_t)(n + PK0(i, n)), 8u * (size_t)(n - i));
+    mirror_upper(P, n);
+}
+
+/*
+ * F = diag(d) + N, split once per call: the diagonal d (summed duplicates,
+ * zero-padded) and the indices of the off-diagonal entries N.  Checks every
+ * index < n (LKF_E_ARG) and every value finite (LKF_E_NONFINITE), in one
+ * pass.
+ */
+typedef struct {
+    double d[W];
+    int nc;
+    uint8_t off[LKF_NNZ_MAX];
+} fsplit_t;
+
+LKF_INLINE lkf_status_t split_F(const lkf_sparse_t *F, int n, fsplit_t *s)
+{
+    double fin = 0.0;
+    int e, nc = 0;
+    if (F->nnz < 0 || F->nnz > LKF_NNZ_MAX) return LKF_E_ARG;
+    vst(s->d, vzero());
+    for (e = 0; e < F->nnz; e++) {
+        const int r = F->row[e], c = F->col[e];
+        const double v = F->val[e];
+        if (r >= n || c >= n) return LKF_E_ARG;
+        fin += v * 0.0;
+        if (r == c) s->d[r] += v;
+        else s->off[nc++] = (uint8_t)e;
+    }
+    s->nc = nc;
+    return fin == 0.0 ? LKF_OK : LKF_E_NONFINITE;
+}
+
+/* y = F x + u (x, y: W, zero-padded; u: W, zero-padded) */
+LKF_INLINE void apply_F(const lkf_sparse_t *F, const fsplit_t *s,
+                        const double *x, const double *u, double *y)
+{
+    int e;
+    vst(y, vfma_vv(vld(u), vld(s->d), vld(x)));
+    for (e = 0; e < s->nc; e++) {
+        const int k = s->off[e];
+        y[F->row[k]] += F->val[k] * x[F->col[k]];
+    }
+}
+
+/*
+ * P = F A F' + Q for a sparse F = diag(d) + N and a symmetric A (G = F A
+ * on the way):
+ *   G = F A  = d .* A (rows scaled) + sum_N v A[c] into G[r]
+ *   P = G F' = G .* d' (columns scaled) + sum_N v G[., c] into P[., r]
+ * so the common case (a diagonal plus a few couplings, the 7-state model
+ * has 7 + 3) costs a few row operations and no transpose.  Q is packed and
+ * added to the upper triangle, which is then mirrored: P is exactly
+ * symmetric.  P may be A.  Rows >= nr of G and P are not written.
+ */
+LKF_INLINE void sandwich(const lkf_sparse_t *F, const fsplit_t *s,
+                         const double *A /* W x W */, const double *Q,
+                         double G[W][W], double P[W][W], int n, int nr)
+{
+    const vrow dv = vld(s->d);
+    int e, i;
+    UNROLL for (i = 0; i < nr; i++) vst(G[i], vscale(vld(A + W * i), s->d[i]));
+    for (e = 0; e < s->nc; e++) {
+        const int k = s->off[e], r = F->row[k], c = F->col[k];
+        vst(G[r], vfma(vld(G[r]), F->val[k], vld(A + W * c)));
+    }
+    UNROLL for (i = 0; i < nr; i++) vst(P[i], vmul(vld(G[i]), dv));
+    for (e = 0; e < s->nc; e++) {
+        const int k = s->off[e], r = F->row[k], c = F->col[k];
+        const double v = F->val[k];
+        UNROLL for (i = 0; i < nr; i++) P[i][r] += v * G[i][c];
+    }
+    add_packed_mirror(P, Q, n);
 }
 
 lkf_status_t lkf_sparse_add(lkf_sparse_t *F, int row, int col, double v)
@@ -176,15 +298,6 @@ lkf_status_t lkf_row_add(lkf_row_t *h, int idx, double v)
 size_t lkf_record_size(int n, size_t user_bytes)
 {
     return 8u * (size_t)(n + LKF_NPACK(n)) + user_bytes;
-}
-
-static int sparse_ok(const lkf_sparse_t *F, int n)
-{
-    int e;
-    if (F->nnz < 0 || F->nnz > LKF_NNZ_MAX) return 0;
-    for (e = 0; e < F->nnz; e++)
-        if (F->row[e] >= n || F->col[e] >= n) return 0;
-    return 1;
 }
 
 static int row_ok(const lkf_row_t *h, int n)
@@ -241,77 +354,6 @@ lkf_status_t lkf_init(lkf_t *kf, int n, const double *x0, const double *P0)
     }
     return LKF_OK;
 }
-
-/*
- * x = F x + u,  P = F P F' + Q  (Gelb Table 4.2-1).
- * With F given by its nnz entries, FP = F P costs nnz*n and (FP) F' for the
- * upper triangle about nnz*n/2: for the 7-state model (10 non-zeros) about
- * 100 multiply-adds instead of 2 n^3 = 686 for the dense products.
- */
-lkf_status_t lkf_predict(lkf_t *kf, const lkf_sparse_t *F, const double *Q,
-                         const double *u)
-{
-    lkf_mat_t G, Pn;
-    double xn[LKF_NMAX];
-    int n, i, e;
-    if (!kf || !F || !Q) return LKF_E_ARG;
-    n = kf->n;
-    if (!sparse_ok(F, n)) return LKF_E_ARG;
-    if (!all_finite(F->val, F->nnz) || !all_finite(Q, LKF_NPACK(n)) ||
-        (u && !all_finite(u, n)))
-        return LKF_E_NONFINITE;
-    /* xn = F x + u */
-    for (i = 0; i < W; i++) xn[i] = (u && i < n) ? u[i] : 0.0;
-    for (e = 0; e < F->nnz; e++) xn[F->row[e]] += F->val[e] * kf->x[F->col[e]];
-    sandwich(F, &kf->P[0][0], Q, n, G, Pn);
-    memcpy(kf->P, Pn, sizeof Pn);
-    memcpy(kf->x, xn, sizeof xn);
-    return LKF_OK;
-}
-
-/*
- * Scalar update, Joseph form (Bierman 1977, ch. II; Gelb eq. 4.2-19 with
- * the gain K = P h' / S):
- *     s  = P h'            S = h s + r            K = s / S
- *     M  = (I - K h) P  = P - K s'
- *     P+ = M (I - K h)' + K r K' = M - (M h') K' + r K K'
- *     x+ = x + K (z - h x - d)
- * h has few non-zeros, so s and M h' cost O(nnz n); M costs n^2 and the
- * upper triangle of P+ another 1.5 n^2.  P+ is mirrored: exactly symmetric.
- */
-static void joseph_scalar(lkf_t *kf, const lkf_row_t *h, double nu, double r,
-                          double S)
-{
-    double s[W] = {0}, K[W], t[W];
-    lkf_mat_t M;
-    const double iS = 1.0 / S;
-    int i, j, e;
-    /* s = P h' = sum_e h_e P[idx_e][.] (P symmetric: rows, not columns) */
-    for (e = 0; e < h->nnz; e++) AXPY(s, h->val[e], kf->P[h->idx[e]]);
-    for (j = 0; j < W; j++) K[j] = s[j] * iS;
-    /* M = P - K s' */
-    for (i = 0; i < W; i++) {
-        memcpy(M[i], kf->P[i], sizeof M[i]);
-        AXPY(M[i], -K[i], s);
-    }
-    /* t = M h' */
-    for (i = 0; i < W; i++) t[i] = 0.0;
-    for (e = 0; e < h->nnz; e++) {
-        const double v = h->val[e];
-        const int c = h->idx[e];
-        for (i = 0; i < W; i++) t[i] += M[i][c] * v;
-    }
-    /* P = M - t K' + r K K' */
-    for (i = 0; i < W; i++) {
-        memcpy(kf->P[i], M[i], sizeof M[i]);
-        AXPY(kf->P[i], r * K[i] - t[i], K);
-        kf->x[i] += K[i] * nu;
-    }
-    /* exact symmetry: mirror the lower triangle */
-    for (i = 0; i < W; i++)
-        for (j = 0; j < i; j++) kf->P[j][i] = kf->P[i][j];
-}
-
 static double row_dot(const lkf_row_t *h, const double *x)
 {
     double a = 0.0;
@@ -331,6 +373,77 @@ static double row_quad(const lkf_t *kf, const lkf_row_t *a, const lkf_row_t *b)
     return s;
 }
 
+
+/*
+ * x = F x + u,  P = F P F' + Q  (Gelb Table 4.2-1).
+ * With F given by its nnz entries, F P costs nnz row operations and (F P) F'
+ * a row scaling per row plus a column operation per off-diagonal entry: for
+ * the 7-state model (10 non-zeros) about 100 multiply-adds instead of
+ * 2 n^3 = 686 for the dense products.
+ */
+LKF_INLINE lkf_status_t predict_n(lkf_t *kf, const lkf_sparse_t *F, const double *Q,
+                                  const double *u, int n, int nr)
+{
+    double G[W][W];
+    double xn[W], up[W];
+    fsplit_t s;
+    lkf_status_t st = split_F(F, n, &s);
+    if (st != LKF_OK) return st;
+    if (!all_finite(Q, LKF_NPACK(n)) || (u && !all_finite(u, n))) return LKF_E_NONFINITE;
+    vst(up, vzero());
+    if (u) memcpy(up, u, 8u * (size_t)n);
+    apply_F(F, &s, kf->x, up, xn);
+    sandwich(F, &s, &kf->P[0][0], Q, G, kf->P, n, nr);
+    vst(kf->x, vld(xn));
+    return LKF_OK;
+}
+
+lkf_status_t lkf_predict(lkf_t *kf, const lkf_sparse_t *F, const double *Q,
+                         const double *u)
+{
+    lkf_status_t st;
+    if (!kf || !F || !Q) return LKF_E_ARG;
+    CALL_N(st =, predict_n, kf->n, kf, F, Q, u);
+    return st;
+}
+
+/*
+ * Scalar update, Joseph form (Bierman 1977, ch. II; Gelb eq. 4.2-19 with
+ * the gain K = P h' / S):
+ *     s  = P h'            S = h s + r            K = s / S
+ *     M  = (I - K h) P  = P - K s'
+ *     P+ = M (I - K h)' + K r K' = M - t K' + r K K',  t = M h' = s - K (h s)
+ *     x+ = x + K (z - h x - d)
+ * (t from the rows of P: P is exactly symmetric, so P h' = s.)  h has few
+ * non-zeros, so s costs O(nnz n); each row of P+ is
+ *     P+[i] = P[i] - K_i s + (r K_i - t_i) K,
+ * two row operations, and the upper triangle is mirrored: exact symmetry.
+ */
+LKF_INLINE void joseph_n(lkf_t *kf, const lkf_row_t *h, double nu, double r,
+                         double S, int n, int nr)
+{
+    double sm[W], K[W], t[W];
+    vrow s = vzero(), Kv, tv;
+    const double iS = 1.0 / S;
+    double hs = 0.0;
+    int i, e;
+    for (e = 0; e < h->nnz; e++) s = vfma(s, h->val[e], vld(kf->P[h->idx[e]]));
+    vst(sm, s);
+    for (e = 0; e < h->nnz; e++) hs += h->val[e] * sm[h->idx[e]];
+    Kv = vscale(s, iS);
+    tv = vfms_from(s, hs, Kv, 0);
+    vst(K, Kv);
+    vst(t, tv);
+    UNROLL for (i = 0; i < nr; i++) {
+        vrow p = vld(kf->P[i]);
+        p = vfms_from(p, K[i], s, i);
+        p = vfma_from(p, r * K[i] - t[i], Kv, i);
+        vst(kf->P[i], p);
+    }
+    vst(kf->x, vfma(vld(kf->x), nu, Kv));
+    mirror_upper(kf->P, n);
+}
+
 lkf_status_t lkf_update_scalar(lkf_t *kf, const lkf_row_t *h, double z,
                                double d, double r, lkf_update_info_t *info)
 {
@@ -347,7 +460,7 @@ lkf_status_t lkf_update_scalar(lkf_t *kf, const lkf_row_t *h, double z,
         info->innovation_var = S;
         info->test_ratio = nu * nu / S;
     }
-    joseph_scalar(kf, h, nu, r, S);
+    CALL_N(, joseph_n, kf->n, kf, h, nu, r, S);
     return LKF_OK;
 }
 
@@ -473,36 +586,12 @@ lkf_status_t lkf_add_cov(lkf_t *kf, const double *Qp)
     return LKF_OK;
 }
 
-/* Record packing: x, packed upper P, user bytes (lkf.h). */
-static void pack(uint8_t *rec, int n, const double *x,
-                 const double *P /* LKF_NMAX x LKF_NMAX */, const void *user, size_t ub)
-{
-    double buf[LKF_NMAX + LKF_NPACK(LKF_NMAX)];
-    int i, j, q = n;
-    for (i = 0; i < n; i++) buf[i] = x[i];
-    for (i = 0; i < n; i++)
-        for (j = i; j < n; j++) buf[q++] = P[i * LKF_NMAX + j];
-    memcpy(rec, buf, 8u * (size_t)q);
-    if (ub) {
-        if (user) memcpy(rec + 8u * (size_t)q, user, ub);
-        else memset(rec + 8u * (size_t)q, 0, ub);
-    }
-}
 
-/* x (LKF_NMAX, zero-padded) and P (full, zero-padded) from a record */
-static void unpack(const uint8_t *rec, int n, double *x,
-                   double P[LKF_NMAX][LKF_NMAX], int clear)
+/* Record packing: x, packed upper P, user bytes (lkf.h). */
+LKF_INLINE void store_n(uint8_t *rec, const lkf_t *kf, int n, int nr)
 {
-    double buf[LKF_NMAX + LKF_NPACK(LKF_NMAX)];
-    int i, j, q = n;
-    memcpy(buf, rec, 8u * (size_t)(n + LKF_NPACK(n)));
-    if (clear) memset(P, 0, sizeof(lkf_mat_t));
-    for (i = 0; i < LKF_NMAX; i++) x[i] = i < n ? buf[i] : 0.0;
-    for (i = 0; i < n; i++)
-        for (j = i; j < n; j++) {
-            P[i][j] = buf[q];
-            P[j][i] = buf[q++];
-        }
+    (void)nr;
+    pack_xp(rec, kf->x, &kf->P[0][0], n);
 }
 
 lkf_status_t lkf_store(const lkf_t *kf, const lkf_storage_t *st, uint64_t k,
@@ -512,29 +601,43 @@ lkf_status_t lkf_store(const lkf_t *kf, const lkf_storage_t *st, uint64_t k,
     size_t size;
     if (!kf || !st || !st->write || user_bytes > LKF_USER_MAX) return LKF_E_ARG;
     size = lkf_record_size(kf->n, user_bytes);
-    pack(rec, kf->n, kf->x, &kf->P[0][0], user, user_bytes);
+    CALL_N(, store_n, kf->n, rec, kf);
+    if (user_bytes) {
+        if (user) memcpy(rec + size - user_bytes, user, user_bytes);
+        else memset(rec + size - user_bytes, 0, user_bytes);
+    }
     if (st->write(st->ctx, k, rec, size) != 0) return LKF_E_STORAGE;
     return LKF_OK;
+}
+
+/* x (n) and P (n x n row-major) from a record; either may be NULL */
+LKF_INLINE void load_n(const uint8_t *rec, double *x, double *P, int n, int nr)
+{
+    double buf[LKF_NPACK(LKF_NMAX)];
+    int i, j;
+    (void)nr;
+    if (x) memcpy(x, rec, 8u * (size_t)n);
+    if (P) {
+        memcpy(buf, rec + 8u * (size_t)n, 8u * (size_t)LKF_NPACK(n));
+        UNROLL for (i = 0; i < n; i++)
+            UNROLL for (j = i; j < n; j++) {
+                const double v = buf[PK0(i, n) + j - i];
+                P[i * n + j] = v;
+                P[j * n + i] = v;
+            }
+    }
 }
 
 lkf_status_t lkf_load(const lkf_storage_t *st, int n, size_t user_bytes,
                       uint64_t k, double *x, double *P, void *user)
 {
     uint8_t rec[LKF_RECORD_MAX];
-    double Pm[LKF_NMAX][LKF_NMAX];
-    double xm[LKF_NMAX];
     size_t size;
-    int i, j;
     if (!st || !st->read || n < 1 || n > LKF_NMAX || user_bytes > LKF_USER_MAX)
         return LKF_E_ARG;
     size = lkf_record_size(n, user_bytes);
     if (st->read(st->ctx, k, rec, size) != 0) return LKF_E_STORAGE;
-    unpack(rec, n, xm, Pm, 1);
-    if (x)
-        for (i = 0; i < n; i++) x[i] = xm[i];
-    if (P)
-        for (i = 0; i < n; i++)
-            for (j = 0; j < n; j++) P[i * n + j] = Pm[i][j];
+    CALL_N(, load_n, n, rec, x, P);
     if (user && user_bytes) memcpy(user, rec + size - user_bytes, user_bytes);
     return LKF_OK;
 }
@@ -542,95 +645,129 @@ lkf_status_t lkf_load(const lkf_storage_t *st, int n, size_t user_bytes,
 /*
  * One backward step (Gelb Table 5.2-2), everything for step k:
  *     x_p = F x_f + u                P_p = F P_f F' + Q       (F, Q, u: into k+1)
- *     C'  = P_p^-1 (F P_f)           (Cholesky solve; C = P_f F' P_p^-1)
+ *     C'  = P_p^-1 (F P_f)
  *     x_s = x_f + C (x_s1 - x_p)
  *     P_s = P_f + C (P_s1 - P_p) C'
- * The sparse F makes F P_f cheap; the solve and the two products with C are
- * dense: all full-width row operations (see the padding note above).
+ * The sparse F makes F P_f and P_p cheap (sandwich).  The solve is an LDL'
+ * factorisation (symmetric Gaussian elimination, Golub & Van Loan §4.1):
+ * P_p = U' diag(p)^-1 U with U upper triangular and the pivots p on its
+ * diagonal, all p > 0 exactly when P_p is positive definite.  It needs no
+ * square root, and the forward substitution rides along the elimination:
+ * row i of U and of Y = diag(p)^-1 U'^-1 (F P_f) are
+ *     U[i] = P_p[i] - sum_{m<i} U[m][i] Us[m],   Us[m] = U[m] / p_m
+ *     Y[i] = (F P_f[i] - sum_{m<i} U[m][i] Y[m]) / p_i
+ * then C'[i] = Y[i] - sum_{m>i} Us[i][m] C'[m] (back substitution).  Rows of
+ * U only from column i on (the rest is never read).  The two products with
+ * C are row operations; of P_s only the upper triangle is formed, then
+ * mirrored: exactly symmetric.
+ * Returns 0, or -1 when P_p is not positive definite.
  */
+LKF_INLINE int rts_step(lkf_rts_t *ws, const lkf_sparse_t *F, const fsplit_t *s,
+                        const double *Q, const double *u, const double *xf,
+                        int n, int nr)
+{
+    double (*C)[W] = ws->FP, (*U)[W] = ws->U, (*Us)[W] = ws->Us, (*D)[W] = ws->D;
+    double xp[W], dx[W];
+    vrow xs;
+    int i, m;
+    /* x_p = F x_f + u;  FP = F P_f;  P_p = FP F' + Q (in U) */
+    apply_F(F, s, xf, u, xp);
+    sandwich(F, s, &ws->Pf[0][0], Q, C, U, n, nr);
+    /* D = P_s1 - P_p */
+    UNROLL for (i = 0; i < nr; i++) vst(D[i], vsub(vld(ws->Ps[i]), vld(U[i])));
+    /* padding rows (generic path only): identity, so their solution is 0 */
+    for (i = n; i < nr; i++) U[i][i] = 1.0;
+    /* LDL' with the forward substitution of FP (into Y = C) */
+    UNROLL for (i = 0; i < nr; i++) {
+        vrow a = vld(U[i]), y = vld(C[i]);
+        double p, ip;
+        UNROLL for (m = 0; m < i; m++) {
+            const double l = U[m][i];
+            a = vfms_from(a, l, vld(Us[m]), i);
+            y = vfms_from(y, l, vld(C[m]), 0);
+        }
+        vst(U[i], a);
+        p = U[i][i];
+        if (!(p > 0.0) || !finite(p)) return -1;
+        ip = 1.0 / p;
+        vst(Us[i], vscale(a, ip));
+        vst(C[i], vscale(y, ip));
+    }
+    /* back substitution: C' in place of Y */
+    UNROLL for (i = nr - 1; i >= 0; i--) {
+        vrow c = vld(C[i]);
+        UNROLL for (m = i + 1; m < nr; m++) c = vfms_from(c, Us[i][m], vld(C[m]), 0);
+        vst(C[i], c);
+    }
+    /* C holds C' (C[m][i] = C_im).  x_s = x_f + sum_m dx_m C'[m] */
+    vst(dx, vsub(vld(ws->xs), vld(xp)));
+    xs = vld(xf);
+    UNROLL for (m = 0; m < nr; m++) xs = vfma(xs, dx[m], vld(C[m]));
+    vst(ws->xs, xs);
+    /* E = D C' (in place of D) */
+    UNROLL for (i = 0; i < nr; i++) {
+        vrow acc = vzero();
+        UNROLL for (m = 0; m < nr; m++) acc = vfma(acc, D[i][m], vld(C[m]));
+        vst(D[i], acc);
+    }
+    /* P_s = P_f + C E, upper triangle, then mirrored */
+    UNROLL for (i = 0; i < nr; i++) {
+        vrow p = vld(ws->Pf[i]);
+        UNROLL for (m = 0; m < nr; m++) p = vfma_from(p, C[m][i], vld(D[m]), i);
+        vst(ws->Ps[i], p);
+    }
+    mirror_upper(ws->Ps, n);
+    return 0;
+}
+
+LKF_INLINE lkf_status_t smooth_n(lkf_rts_t *ws, const lkf_storage_t *st,
+                                 size_t user_bytes, uint64_t nrec,
+                                 lkf_transition_fn transition, void *ctx,
+                                 int n, int nr)
+{
+    lkf_sparse_t F;
+    fsplit_t fs;
+    double Q[LKF_NPACK(LKF_NMAX)], u[W], xf[W];
+    const size_t size = lkf_record_size(n, user_bytes);
+    uint64_t k;
+
+    if (st->read(st->ctx, nrec - 1, ws->rec, size) != 0) return LKF_E_STORAGE;
+    unpack_xp(ws->rec, ws->xs, ws->Ps, n);
+    memcpy(ws->user_next, ws->rec + size - user_bytes, user_bytes);
+    vst(xf, vzero());                    /* its padding stays 0 */
+
+    for (k = nrec - 1; k-- > 0;) {
+        if (st->read(st->ctx, k, ws->rec, size) != 0) return LKF_E_STORAGE;
+        unpack_xp(ws->rec, xf, ws->Pf, n);   /* padding of Pf stays 0 */
+
+        F.nnz = 0;
+        memset(Q, 0, sizeof Q);
+        vst(u, vzero());
+        if (transition(ctx, ws->user_next, &F, Q, u) != 0) return LKF_E_CALLBACK;
+        if (split_F(&F, n, &fs) != LKF_OK || !all_finite(Q, LKF_NPACK(n)) ||
+            !all_finite(u, n))
+            return LKF_E_CALLBACK;
+        if (rts_step(ws, &F, &fs, Q, u, xf, n, nr) != 0) return LKF_E_NOT_PD;
+
+        /* Rewrite record k with the smoothed estimate; its user bytes stay
+         * in place (and describe the transition into k: next step's F). */
+        memcpy(ws->user_next, ws->rec + size - user_bytes, user_bytes);
+        pack_xp(ws->rec, ws->xs, &ws->Ps[0][0], n);
+        if (st->write(st->ctx, k, ws->rec, size) != 0) return LKF_E_STORAGE;
+    }
+    return LKF_OK;
+}
+
 lkf_status_t lkf_smooth(lkf_rts_t *ws, const lkf_storage_t *st, int n,
                         size_t user_bytes, uint64_t nrec,
                         lkf_transition_fn transition, void *ctx)
 {
-    lkf_sparse_t F;
-    double Q[LKF_NPACK(LKF_NMAX)], u[LKF_NMAX];
-    double xf[W], xp[W], dx[W], inv[W];
-    size_t size;
-    uint64_t k;
-    int i, j, m, e;
+    lkf_status_t rc;
     if (!ws || !st || !st->read || !st->write || !transition || n < 1 ||
         n > LKF_NMAX || user_bytes > LKF_USER_MAX)
         return LKF_E_ARG;
     if (nrec == 0) return LKF_OK;
-    size = lkf_record_size(n, user_bytes);
     memset(ws, 0, sizeof *ws);
-
-    if (st->read(st->ctx, nrec - 1, ws->rec, size) != 0) return LKF_E_STORAGE;
-    unpack(ws->rec, n, ws->xs, ws->Ps, 0);
-    memcpy(ws->user_next, ws->rec + size - user_bytes, user_bytes);
-
-    for (k = nrec - 1; k-- > 0;) {
-        double (*FP)[W] = ws->FP, (*L)[W] = ws->Pp, (*D)[W] = ws->D, (*E)[W] = ws->E;
-        double (*Pf)[W] = ws->Pf;
-        if (st->read(st->ctx, k, ws->rec, size) != 0) return LKF_E_STORAGE;
-        unpack(ws->rec, n, xf, Pf, 0);   /* padding of Pf stays 0 */
-
-        F.nnz = 0;
-        memset(Q, 0, sizeof Q);
-        memset(u, 0, sizeof u);
-        if (transition(ctx, ws->user_next, &F, Q, u) != 0) return LKF_E_CALLBACK;
-        if (!sparse_ok(&F, n) || !all_finite(F.val, F.nnz) ||
-            !all_finite(Q, LKF_NPACK(n)) || !all_finite(u, n))
-            return LKF_E_CALLBACK;
-
-        /* x_p = F x_f + u;  FP = F P_f;  P_p = FP F' + Q (in L) */
-        for (i = 0; i < W; i++) xp[i] = i < n ? u[i] : 0.0;
-        for (e = 0; e < F.nnz; e++) xp[F.row[e]] += F.val[e] * xf[F.col[e]];
-        sandwich(&F, &Pf[0][0], Q, n, FP, L);
-        /* D = P_s1 - P_p */
-        for (i = 0; i < W; i++) row_sub(D[i], ws->Ps[i], L[i]);
-        /* P_p = L L' (padding: identity, so the padded solution stays 0) */
-        for (i = n; i < W; i++) L[i][i] = 1.0;
-        if (lkf_cholesky(L, W) != LKF_OK) return LKF_E_NOT_PD;
-        for (i = 0; i < W; i++) inv[i] = 1.0 / L[i][i];
-        /* C' = P_p^-1 FP: L Y = FP, then L' C' = Y, row by row */
-        for (i = 0; i < W; i++) {
-            double acc[W];
-            memcpy(acc, FP[i], sizeof acc);
-            for (m = 0; m < i; m++) AXPY(acc, -L[i][m], FP[m]);
-            row_scale(acc, inv[i]);
-            memcpy(FP[i], acc, sizeof acc);
-        }
-        for (i = W; i-- > 0;) {
-            double acc[W];
-            memcpy(acc, FP[i], sizeof acc);
-            for (m = i + 1; m < W; m++) AXPY(acc, -L[m][i], FP[m]);
-            row_scale(acc, inv[i]);
-            memcpy(FP[i], acc, sizeof acc);
-        }
-        /* FP holds C' (FP[m][i] = C[i][m]).
-         * x_s = x_f + C (x_s1 - x_p) = x_f + sum_m dx_m C'[m][.] */
-        for (i = 0; i < W; i++) dx[i] = ws->xs[i] - xp[i];
-        memcpy(ws->xs, xf, sizeof xf);
-        for (m = 0; m < W; m++) AXPY(ws->xs, dx[m], FP[m]);
-        /* E = D C';  P_s = P_f + C E (rows), then mirrored: exact symmetry */
-        for (i = 0; i < W; i++) {
-            double acc[W] = {0};
-            for (m = 0; m < W; m++) AXPY(acc, D[i][m], FP[m]);
-            memcpy(E[i], acc, sizeof acc);
-        }
-        for (i = 0; i < W; i++) {
-            double acc[W];
-            memcpy(acc, Pf[i], sizeof acc);
-            for (m = 0; m < W; m++) AXPY(acc, FP[m][i], E[m]);
-            memcpy(ws->Ps[i], acc, sizeof acc);
-        }
-        for (i = 0; i < W; i++)
-            for (j = 0; j < i; j++) ws->Ps[j][i] = ws->Ps[i][j];
-        /* Rewrite record k with the smoothed estimate, keeping its user bytes. */
-        memcpy(ws->user_next, ws->rec + size - user_bytes, user_bytes);
-        pack(ws->rec, n, ws->xs, &ws->Ps[0][0], ws->user_next, user_bytes);
-        if (st->write(st->ctx, k, ws->rec, size) != 0) return LKF_E_STORAGE;
-    }
-    return LKF_OK;
+    CALL_N(rc =, smooth_n, n, ws, st, user_bytes, nrec, transition, ctx);
+    return rc;
 }

@@ -27,8 +27,19 @@
  * P+ = (I - K h) P (I - K h)' + K r K', evaluated exploiting the sparsity of
  * h, with P kept exactly symmetric (only the upper triangle is computed and
  * mirrored).  A correlated R is whitened with its Cholesky factor first.
- * No explicit inverse is formed anywhere: S^-1 and P_pred^-1 are Cholesky
- * solves.
+ * No explicit inverse is formed anywhere: S^-1 is a Cholesky solve, P_pred^-1
+ * in the RTS pass an LDL' solve (symmetric elimination without square
+ * roots; its pivots are all positive exactly when P_pred is positive
+ * definite, otherwise LKF_E_NOT_PD).
+ *
+ * Speed: all matrices are padded to LKF_NMAX columns and handled as whole
+ * rows of short vectors (GNU C vector extension where available, plain
+ * loops otherwise, or with -DLKF_NO_VECTOR).  For one state dimension,
+ * LKF_FAST_N (default 7, the dimension of aidnav's navigation model; 0
+ * disables it), the kernels are instantiated with n as a compile-time
+ * constant and unroll completely; every other n runs the same kernels with
+ * a runtime n.  Both paths give bit-identical results (tests/test_lkf_fastn.c
+ * checks it).  When compiled with -Os only the runtime-n path is built.
  *
  * Storage record k (see lkf_store / lkf_load), little or native endian as the
  * machine writes doubles, size lkf_record_size(n, user_bytes):
@@ -85,6 +96,9 @@ extern "C" {
 #endif
 #ifndef LKF_USER_MAX
 #define LKF_USER_MAX 32                  /* maximum opaque bytes per record */
+#endif
+#ifndef LKF_FAST_N
+#define LKF_FAST_N 7                     /* n with an unrolled path (above) */
 #endif
 #define LKF_NNZ_MAX (LKF_NMAX * LKF_NMAX)
 /* Number of elements of a packed symmetric n x n matrix. */
@@ -164,15 +178,15 @@ typedef struct {
 typedef int (*lkf_transition_fn)(void *ctx, const uint8_t *user,
                                  lkf_sparse_t *F, double *Q, double *u);
 
-/* Workspace of the backward pass (caller-allocated, about 4 KB). */
+/* Workspace of the backward pass (caller-allocated, about 3.5 KB). */
 typedef struct {
     double xs[LKF_NMAX];                 /* x_s(k+1) */
     double Ps[LKF_NMAX][LKF_NMAX];       /* P_s(k+1) */
-    double FP[LKF_NMAX][LKF_NMAX];       /* F P_f(k), then C' */
-    double Pp[LKF_NMAX][LKF_NMAX];       /* P_p(k+1), then its Cholesky factor */
-    double D[LKF_NMAX][LKF_NMAX];        /* P_s(k+1) - P_p(k+1) */
-    double E[LKF_NMAX][LKF_NMAX];        /* D C' */
     double Pf[LKF_NMAX][LKF_NMAX];       /* P_f(k) */
+    double FP[LKF_NMAX][LKF_NMAX];       /* F P_f(k), then Y, then C' */
+    double U[LKF_NMAX][LKF_NMAX];        /* P_p(k+1), then U of its LDL' */
+    double Us[LKF_NMAX][LKF_NMAX];       /* rows of U over their pivots */
+    double D[LKF_NMAX][LKF_NMAX];        /* P_s(k+1) - P_p(k+1), then D C' */
     uint8_t rec[LKF_RECORD_MAX];         /* record k */
     uint8_t user_next[LKF_USER_MAX];     /* user bytes of record k+1 */
 } lkf_rts_t;
