@@ -185,9 +185,36 @@ static int load_block(aidnav_file_t *fs, uint64_t k)
     return 0;
 }
 
+static int file_write_slow(aidnav_file_t *fs, uint64_t k, const uint8_t *rec, size_t size);
+
+/* Offset of record k in the loaded block when it lies there (the fast path
+ * of every read and write), else -1.  (off + 1) * size <= BLOCK is
+ * off < records_per_block without the division. */
+static inline long in_block(const aidnav_file_t *fs, uint64_t k, size_t size)
+{
+    const uint64_t off = k - fs->blk_first;   /* huge when k < blk_first */
+    if (fs->blk_n == 0 || off >= AIDNAV_FILE_BLOCK || (off + 1) * size > AIDNAV_FILE_BLOCK)
+        return -1;
+    return (long)off;
+}
+
 static int file_write(void *ctx, uint64_t k, const uint8_t *rec, size_t size)
 {
     aidnav_file_t *fs = (aidnav_file_t *)ctx;
+    long off;
+    if (fs->f && size == fs->hdr.record_size && k <= fs->count &&
+        (off = in_block(fs, k, size)) >= 0) {
+        memcpy(fs->blk + (size_t)off * size, rec, size);
+        if ((uint64_t)off >= fs->blk_n) fs->blk_n = (uint32_t)off + 1u;
+        fs->blk_dirty = 1;
+        if (k == fs->count) fs->count++;
+        return 0;
+    }
+    return file_write_slow(fs, k, rec, size);
+}
+
+static int file_write_slow(aidnav_file_t *fs, uint64_t k, const uint8_t *rec, size_t size)
+{
     const uint64_t per = (uint64_t)records_per_block(fs);
     if (!fs->f || size != fs->hdr.record_size) return fail(fs, "bad record size %zu", size);
     if (k > fs->count) return fail(fs, "record %llu written out of order", (unsigned long long)k);
@@ -203,6 +230,12 @@ static int file_write(void *ctx, uint64_t k, const uint8_t *rec, size_t size)
 static int file_read(void *ctx, uint64_t k, uint8_t *rec, size_t size)
 {
     aidnav_file_t *fs = (aidnav_file_t *)ctx;
+    long off;
+    if (fs->f && size == fs->hdr.record_size && k < fs->count &&
+        (off = in_block(fs, k, size)) >= 0 && (uint64_t)off < fs->blk_n) {
+        memcpy(rec, fs->blk + (size_t)off * size, size);
+        return 0;
+    }
     if (!fs->f || size != fs->hdr.record_size) return fail(fs, "bad record size %zu", size);
     if (k >= fs->count) return fail(fs, "record %llu beyond the %llu records",
                                     (unsigned long long)k, (unsigned long long)fs->count);

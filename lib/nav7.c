@@ -162,7 +162,7 @@ void nav7_transition(const nav7_const_t *c, nav7_cache_t *cache, double dt,
     F->nnz = 10;
 
     /* Q_y = J Q_x J, exact integrals of docs/MODEL.md §5. */
-    for (i = 0; i < LKF_NPACK(NAV7_N); i++) Q[i] = 0.0;
+    memset(Q, 0, LKF_NPACK(NAV7_N) * sizeof Q[0]);
     qiso = (c->q_dp_white + c->q_dp_angle * (vn * vn + ve * ve)) * dt +
            p->nolock_q * t_nolock;
     qkk = t->q_kk_colored + c->q_dp_compass * dt;
