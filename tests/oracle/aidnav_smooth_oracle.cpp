@@ -6,6 +6,7 @@
  * RTS smoother (tests/oracle/nav7_oracle.hpp) instead of the C core.
  *
  *   aidnav-smooth-oracle LOG... -o OUT.lcmlog [--config F] [--float-increments] [--quiet]
+ *   aidnav-smooth-oracle --print-config
  *
  * A verification tool: its NAV_FILTERED and NAV_SMOOTHED are compared with
  * aidnav-smooth's epoch by epoch (tests/python/test_smooth_oracle.py) and
@@ -75,6 +76,7 @@ const char *usage_text =
 "  -o, --output F        output LCM log (required)\n"
 "  --config F            INI configuration, as aidnav-smooth's (output_rate is\n"
 "                        not applied: every filter epoch is written)\n"
+"  --print-config        print the defaults as a valid config file and exit\n"
 "  --float-increments    round the DR increments of each step to float32 with\n"
 "                        the residue carried, as the C core stores them\n"
 "                        (docs/MODEL.md §5); default: the exact double form\n"
@@ -184,12 +186,13 @@ int write_nav(lcm_eventlog_t *log, const char *channel, const aidnav_nav_t *m) {
 
 int main(int argc, char **argv) {
     const char *out = nullptr, *config = nullptr;
-    bool quiet = false;
+    bool quiet = false, print_config = false;
     nav7o::Oracle::Options opt;
-    enum { O_CONFIG = 256, O_QUIET, O_FLOAT };
+    enum { O_CONFIG = 256, O_QUIET, O_FLOAT, O_PRINT };
     static const option opts[] = {
         {"output", required_argument, nullptr, 'o'}, {"config", required_argument, nullptr, O_CONFIG},
-        {"float-increments", no_argument, nullptr, O_FLOAT}, {"quiet", no_argument, nullptr, O_QUIET},
+        {"float-increments", no_argument, nullptr, O_FLOAT},
+        {"print-config", no_argument, nullptr, O_PRINT}, {"quiet", no_argument, nullptr, O_QUIET},
         {"help", no_argument, nullptr, 'h'}, {nullptr, 0, nullptr, 0}};
     opterr = 0;
     int c;
@@ -199,6 +202,7 @@ int main(int argc, char **argv) {
         case O_CONFIG: config = optarg; break;
         case O_FLOAT: opt.float_increments = true; break;
         case O_QUIET: quiet = true; break;
+        case O_PRINT: print_config = true; break;
         case 'h': std::fputs(usage_text, stdout); return 0;
         case ':': return die_usage(std::string("option ") + argv[optind - 1] + " needs a value");
         default: return die_usage(std::string("unknown option ") + argv[optind - 1]);
@@ -212,6 +216,10 @@ int main(int argc, char **argv) {
             std::fprintf(stderr, "%s: %s\n", kProg, err);
             return 1;
         }
+    }
+    if (print_config) {
+        smooth_config_print(&cfg, stdout);
+        return 0;
     }
     const int nlogs = argc - optind;
     const char *const *logs = argv + optind;
