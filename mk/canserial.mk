@@ -8,7 +8,8 @@ CANSERIAL_BINS  := $(BUILD)/bin/aidnav-can2lcm $(BUILD)/bin/aidnav-lcm2can \
 
 TEST_SUITES += test-canserial
 .PHONY: test-canserial
-test-canserial: $(LCMGEN_STAMP) $(CANSERIAL_BINS)
+# aidnav-sim and aidnav-smooth for the end-to-end raw-dump test (it skips without them)
+test-canserial: $(LCMGEN_STAMP) $(CANSERIAL_BINS) $(BUILD)/bin/aidnav-sim $(BUILD)/bin/aidnav-smooth
 	@mkdir -p $(RESULTS)
 	PYTHONPATH="$(PYTHONPATH_TOOLS)" $(PY) -m pytest -q -p no:cacheprovider \
 	    --junitxml=$(RESULTS)/test-canserial.xml $(CANSERIAL_TESTS)
