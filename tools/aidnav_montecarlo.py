@@ -22,12 +22,17 @@ NEES is per axis (1 degree of freedom): nav_t carries the three sigmas but
 not the covariances between them, so a joint 3-dof NEES cannot be formed
 from the published solution.
 
-Cores: "c" is aidnav-smooth (lib/, the C core).  The second core, the
-C++/Eigen oracle of tests/oracle/, has no smoother program reading LCM logs
-yet: --core both / oracle need one (--oracle-smooth PROGRAM, same command
-line as aidnav-smooth) and say so when it is missing; --core auto (default)
-runs both when the program exists and the C core alone otherwise, and the
-table names the cores that ran.
+Cores: "c" is aidnav-smooth (lib/, the allocation-free C core); "oracle" is
+aidnav-smooth-oracle, the same log reader, merge and configuration code
+driving the independent C++/Eigen filter and RTS smoother of tests/oracle/
+(--oracle-smooth PROGRAM, same command line).  --core both runs every seed
+through both on the same simulated log, reports both in the table, the JSON
+and the plot, and their agreement: per solution the largest difference
+between the cores over every epoch of every run (north/east in m, heading in
+rad, sigmas relative; the epochs must be the same).  --core auto (default)
+is both when the oracle program exists and the C core alone otherwise, and
+then says so in the table and the JSON; --core oracle / both without the
+program is a usage error.
 """
 from __future__ import annotations
 
@@ -57,10 +62,11 @@ ORACLE_DEFAULT = BIN / "aidnav-smooth-oracle"
 EPILOG = f"""\
 outputs in DIR (default build/montecarlo/NAME): montecarlo.json,
 montecarlo.md (the table, also printed), montecarlo.png (RMS error and RMS
-sigma against time; run-averaged z^2 against time with its 95 % band).
+sigma against time; run-averaged z^2 against time with its 95 % band; with
+both cores also their largest difference over the runs against time).
 
-The second core: {ORACLE_DEFAULT.name} (tests/oracle/, C++/Eigen) is not wired
-unless that program exists; see the description above.
+The second core: {ORACLE_DEFAULT.name} (tests/oracle/, C++/Eigen; make
+build/bin/aidnav-smooth-oracle).  --core auto runs it when it exists.
 
 exit status: 0 success (whatever the consistency figures are), 2 bad usage,
 1 a run failed (one line: seed, program, its error).
@@ -109,7 +115,8 @@ def build_parser():
                    help="extra argument for aidnav-sim (repeatable, e.g. --sim-arg=--set=fix_colored_m=1.0)")
     p.add_argument("--config", metavar="F", help="INI configuration for the smoother")
     p.add_argument("--core", choices=("auto", "c", "oracle", "both"), default="auto",
-                   help="which smoother core(s) to run (default auto: both if the oracle program exists)")
+                   help="which smoother core(s) to run: c (aidnav-smooth), oracle (aidnav-smooth-oracle), "
+                   "both; default auto: both if the oracle program exists, else c (and the table says so)")
     p.add_argument("--oracle-smooth", default=str(ORACLE_DEFAULT), metavar="PROGRAM",
                    help=f"smoother program on the oracle core (default {ORACLE_DEFAULT})")
     p.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1, metavar="J",
@@ -230,6 +237,80 @@ def aggregate(results, n_runs):
     return stats_out, series
 
 
+# Agreement expected of the two cores (the C core rounds its DR increments to
+# float32 and uses another form of the same filter; measured differences are
+# ~1e-7 m, 1e-10 rad, 1e-9 relative: tests/python/test_smooth_oracle.py).
+AGREE_TOL = {"north_m": 1e-5, "east_m": 1e-5, "heading_rad": 1e-7, "sigma_north_rel": 1e-6,
+             "sigma_east_rel": 1e-6, "sigma_heading_rel": 1e-6}
+AGREE_FIELDS = (("north_m", "north", "abs"), ("east_m", "east", "abs"), ("heading_rad", "heading", "angle"),
+                ("sigma_north_rel", "sigma_north", "rel"), ("sigma_east_rel", "sigma_east", "rel"),
+                ("sigma_heading_rel", "sigma_heading", "rel"))
+
+
+def agreement(results, seeds):
+    """Largest per-epoch difference between the C core and the oracle, per
+    solution, over every run (their errors against the same truth differ by
+    exactly the difference of the solutions).  The epochs must be the same."""
+    out, series = {}, {}
+    for sol in SOLUTIONS:
+        t_common = None
+        for seed in seeds:
+            for core in ("c", "oracle"):
+                t = results[seed][core][sol]["utime"]
+                t_common = t if t_common is None else np.intersect1d(t_common, t)
+        dmax = {ax: np.zeros(len(t_common)) for ax in AXES}
+        for seed in seeds:
+            a, b = results[seed]["c"][sol], results[seed]["oracle"][sol]
+            ia, ib = np.searchsorted(a["utime"], t_common), np.searchsorted(b["utime"], t_common)
+            for ax in AXES:
+                d = a[ax][ia] - b[ax][ib]
+                d = np.abs(nl.wrap_pi(d) if ax == "heading" else d)
+                dmax[ax] = np.fmax(dmax[ax], d)
+        t0 = t_common[0] if len(t_common) else 0
+        series[sol] = {ax: {"t": (t_common - t0) * 1e-6, "d": dmax[ax]} for ax in AXES}
+        worst = {k: 0.0 for k, _, _ in AGREE_FIELDS}
+        where = {k: None for k, _, _ in AGREE_FIELDS}
+        epochs, mismatched = 0, []
+        for seed in seeds:
+            a, b = results[seed]["c"][sol], results[seed]["oracle"][sol]
+            if len(a["utime"]) != len(b["utime"]) or not np.array_equal(a["utime"], b["utime"]):
+                mismatched.append(seed)
+                continue
+            epochs += len(a["utime"])
+            for key, f, kind in AGREE_FIELDS:
+                d = a[f] - b[f]
+                if kind == "angle":
+                    d = nl.wrap_pi(d)
+                d = np.abs(d)
+                if kind == "rel":
+                    d = d / np.maximum(np.abs(b[f]), 1e-300)
+                d = d[np.isfinite(d)]
+                if len(d) and float(d.max()) > worst[key]:
+                    worst[key], where[key] = float(d.max()), seed
+        out[sol] = {"max_difference": worst, "worst_seed": where, "epochs_compared": epochs,
+                    "seeds_with_different_epochs": mismatched, "tolerance": AGREE_TOL,
+                    "within_tolerance": not mismatched and all(worst[k] <= AGREE_TOL[k] for k in AGREE_TOL)}
+    return out, series
+
+
+def agreement_lines(agree):
+    lines = ["", "C core vs oracle: largest difference at any epoch of any run "
+             "(the same simulated log through both programs)", "",
+             "| solution | north | east | heading | sigma north | sigma east | sigma heading | epochs | "
+             "runs with other epochs | within tolerance |", "|---|---:|---:|---:|---:|---:|---:|---:|---|---|"]
+    for sol in SOLUTIONS:
+        a, w = agree[sol], agree[sol]["max_difference"]
+        lines.append(f"| {sol} | {w['north_m']:.2e} m | {w['east_m']:.2e} m | {w['heading_rad']:.2e} rad | "
+                     f"{w['sigma_north_rel']:.2e} rel | {w['sigma_east_rel']:.2e} rel | "
+                     f"{w['sigma_heading_rel']:.2e} rel | {a['epochs_compared']} | "
+                     f"{', '.join(map(str, a['seeds_with_different_epochs'])) or 'none'} | "
+                     f"{'yes' if a['within_tolerance'] else 'NO'} |")
+    t = AGREE_TOL
+    lines += ["", f"tolerance: {t['north_m']:g} m north/east, {t['heading_rad']:g} rad heading, "
+              f"{t['sigma_north_rel']:g} relative for the sigmas, the same epochs"]
+    return lines
+
+
 def table(name, core_stats, n_runs, header):
     lo, hi = chi2_band(n_runs)
     lines = [header, "",
@@ -251,31 +332,48 @@ def table(name, core_stats, n_runs, header):
     return "\n".join(lines)
 
 
-def plot(series_by_core, n_runs, title, path):
+def plot(series_by_core, agree_series, n_runs, title, path):
+    """RMS error / RMS sigma and run-averaged z^2 against time per core (C
+    core solid, oracle dotted on top of it); with both cores a third column:
+    the largest difference between them over the runs at each epoch."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     lo, hi = chi2_band(n_runs)
-    fig, axes = plt.subplots(3, 2, figsize=(14, 10), sharex=True)
+    ncol = 3 if agree_series else 2
+    fig, axes = plt.subplots(3, ncol, figsize=(7 * ncol, 10), sharex=True, squeeze=False)
     colors = {"filtered": "tab:blue", "smoothed": "tab:red"}
-    styles = {"c": "-", "oracle": (0, (1, 1))}
+    err_style = {"c": "-", "oracle": (0, (1, 2))}
+    sig_style = {"c": "--", "oracle": (0, (1, 3))}
+    width = {"c": 1.0, "oracle": 2.0}
     for core, series in series_by_core.items():
         for sol in SOLUTIONS:
             for i, ax_name in enumerate(AXES):
                 s = series[sol][ax_name]
                 u = "deg" if ax_name == "heading" else "m"
                 a = axes[i, 0]
-                a.plot(s["t"], s["rms_error"], styles[core], color=colors[sol], lw=1,
+                a.plot(s["t"], s["rms_error"], linestyle=err_style[core], color=colors[sol], lw=width[core],
                        label=f"{sol} RMS error ({core})")
-                a.plot(s["t"], s["rms_sigma"], "--", color=colors[sol], lw=1.5,
-                       label=f"{sol} RMS sigma ({core})")
+                a.plot(s["t"], s["rms_sigma"], linestyle=sig_style[core], color=colors[sol],
+                       lw=width[core] + 0.5, label=f"{sol} RMS sigma ({core})")
                 a.set_ylabel(f"{ax_name} ({u})")
                 a.set_ylim(bottom=0)
                 b = axes[i, 1]
-                b.plot(s["t"], s["z2"], styles[core], color=colors[sol], lw=0.8,
+                b.plot(s["t"], s["z2"], linestyle=err_style[core], color=colors[sol], lw=0.8 * width[core],
                        label=f"{sol} ({core})")
                 b.set_ylabel(f"{ax_name}: mean z^2 over runs")
                 b.set_yscale("log")
+    if agree_series:
+        for sol in SOLUTIONS:
+            for i, ax_name in enumerate(AXES):
+                s = agree_series[sol][ax_name]
+                u = "rad" if ax_name == "heading" else "m"
+                c = axes[i, 2]
+                c.plot(s["t"], np.maximum(s["d"], 1e-16), color=colors[sol], lw=0.8, label=sol)
+                c.set_yscale("log")
+                c.set_ylabel(f"{ax_name}: |C - oracle| ({u})")
+        axes[0, 2].legend(fontsize=7, loc="upper right")
+        axes[0, 2].set_title("C core vs oracle: largest difference over the runs")
     for i in range(3):
         axes[i, 1].axhline(1.0, color="k", lw=0.8)
         axes[i, 1].axhspan(lo, hi, color="0.85", zorder=0, label=f"chi-square 95 % band (N = {n_runs})")
@@ -305,17 +403,19 @@ def main(argv=None) -> int:
     oracle_ok = oracle.is_file() and os.access(oracle, os.X_OK)
     note = None
     if args.core in ("oracle", "both") and not oracle_ok:
-        print(f"aidnav-montecarlo: --core {args.core}: the oracle smoother {oracle} does not exist: "
-              "the C++/Eigen core (tests/oracle/) is not wired to LCM logs yet", file=sys.stderr)
+        print(f"aidnav-montecarlo: --core {args.core}: the oracle smoother {oracle} does not exist "
+              "(make build/bin/aidnav-smooth-oracle)", file=sys.stderr)
         return 2
     cores = {}
     if args.core in ("auto", "c", "both"):
         cores["c"] = BIN / "aidnav-smooth"
     if args.core in ("oracle", "both") or (args.core == "auto" and oracle_ok):
         cores["oracle"] = oracle
-    if "oracle" not in cores:
-        note = (f"second core not run: no oracle smoother program ({oracle}); "
-                "the C++/Eigen oracle of tests/oracle/ is not wired to LCM logs yet")
+    if args.core == "auto" and "oracle" not in cores:
+        note = (f"C core only: the second core's program {oracle} does not exist "
+                "(make build/bin/aidnav-smooth-oracle), so the C++/Eigen oracle did not run")
+    elif args.core == "c":
+        note = "C core only (--core c)"
     for c, prog in list(cores.items()) + [("sim", BIN / "aidnav-sim")]:
         if not pathlib.Path(prog).is_file():
             print(f"aidnav-montecarlo: {prog}: no such program (run make)", file=sys.stderr)
@@ -361,17 +461,21 @@ def main(argv=None) -> int:
               f"{dur:.0f} s each, cores: {', '.join(cores)}"
               + (f"\n\nNote: {note}" if note else ""))
     tab = table(args.scenario, core_stats, n, header)
+    agree, agree_series = agreement(results, seeds) if len(cores) == 2 else (None, None)
+    if agree:
+        tab += "\n" + "\n".join(agreement_lines(agree))
     summary = {"scenario": args.scenario, "runs": n, "seeds": seeds, "duration_s": float(dur),
                "sim_args": args.sim_arg, "config": args.config, "cores": list(cores),
                "note": note, "nees_band_95": list(chi2_band(n)),
-               "stats": core_stats, "wall_time_s": round(time.monotonic() - t_start, 1)}
+               "stats": core_stats, "core_agreement": agree,
+               "wall_time_s": round(time.monotonic() - t_start, 1)}
     try:
         with open(out / "montecarlo.json", "w", encoding="utf-8") as f:
             json.dump(summary, f, indent=2)
             f.write("\n")
         with open(out / "montecarlo.md", "w", encoding="utf-8") as f:
             f.write(tab + "\n\n![montecarlo.png](montecarlo.png)\n")
-        plot(core_series, n, f"Monte Carlo, scenario {args.scenario}: {n} runs, cores {', '.join(cores)}",
+        plot(core_series, agree_series, n, f"Monte Carlo, scenario {args.scenario}: {n} runs, cores {', '.join(cores)}",
              out / "montecarlo.png")
     except OSError as e:
         print(f"aidnav-montecarlo: {out}: cannot write: {e.strerror}", file=sys.stderr)

@@ -294,10 +294,22 @@ def test_help_exits_0(tool):
     assert "usage:" in p.stdout and "exit status" in p.stdout
 
 
-def test_montecarlo_refuses_the_second_core_when_it_is_not_wired(tmp_path):
-    p = run(BIN / "aidnav-montecarlo", "--scenario", "paper", "--runs", "2", "--core", "both",
+@pytest.mark.parametrize("core", ["both", "oracle"])
+def test_montecarlo_refuses_the_second_core_when_its_program_is_missing(tmp_path, core):
+    p = run(BIN / "aidnav-montecarlo", "--scenario", "paper", "--runs", "2", "--core", core,
             "--oracle-smooth", tmp_path / "no-such-program", check=False)
-    assert p.returncode == 2 and "not wired" in p.stderr
+    assert p.returncode == 2 and "no-such-program does not exist" in p.stderr
+    assert p.stderr.count("\n") == 1
+
+
+def test_montecarlo_auto_without_the_oracle_says_c_core_only(tmp_path):
+    d = tmp_path / "mc"
+    p = run(BIN / "aidnav-montecarlo", "--scenario", "paper", "--runs", "2", "--duration", "60",
+            "--oracle-smooth", tmp_path / "no-such-program", "--out", d, "--quiet")
+    s = json.loads((d / "montecarlo.json").read_text())
+    assert s["cores"] == ["c"] and s["core_agreement"] is None
+    assert "C core only" in s["note"] and "no-such-program does not exist" in s["note"]
+    assert "C core only" in p.stdout and "| oracle |" not in p.stdout
 
 
 def test_montecarlo_failing_run_is_one_line_exit_1(tmp_path):
@@ -325,7 +337,9 @@ def test_montecarlo_writes_table_plot_and_json(mc):
     assert (d / "montecarlo.png").read_bytes()[:4] == b"\x89PNG"
     assert "| c | smoothed | north |" in out and "| c | smoothed | north |" in (d / "montecarlo.md").read_text()
     if "oracle" not in s["cores"]:
-        assert "not wired" in s["note"] and "not wired" in out
+        assert "C core only" in s["note"] and "C core only" in out
+    else:
+        assert "| oracle | smoothed | north |" in out and s["core_agreement"] is not None
     lo, hi = s["nees_band_95"]
     assert (lo, hi) == pytest.approx((74.222 / 100, 129.561 / 100), abs=1e-4)   # chi2(100) 2.5 %, 97.5 %
     for ax in ("north", "east", "heading"):

@@ -277,6 +277,7 @@ def test_montecarlo_core_both_reports_both_cores_and_their_agreement(tmp_path):
         assert w["north_m"] <= TOL_POS and w["east_m"] <= TOL_POS and w["heading_rad"] <= TOL_HEADING, w
         assert max(w["sigma_north_rel"], w["sigma_east_rel"], w["sigma_heading_rel"]) <= TOL_SIGMA_REL, w
         assert w["north_m"] > 0 and w["east_m"] > 0      # two programs really ran
+        assert a["within_tolerance"] is True
         # the statistics follow: the same to far better than their standard errors
         for ax, u in (("north", "m"), ("east", "m"), ("heading", "deg")):
             x, y = s["stats"]["c"][sol][ax], s["stats"]["oracle"][sol][ax]
