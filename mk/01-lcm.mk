@@ -1,3 +1,4 @@
+# (01-: included before the fragments that use its variables in prerequisites.)
 # LCM message types: lcm-gen (from the pinned lcm wheel in .venv) writes C
 # (--c-no-pubsub: links with libc only) and Python under build/lcmgen/.
 LCM_TYPES   := $(wildcard lcmtypes/*.lcm)
