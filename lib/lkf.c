@@ -85,6 +85,15 @@ typedef struct { vec_t v[NV]; } vrow;
 #define CALL_N(res, f, n, ...) do { res f(__VA_ARGS__, (n), W); } while (0)
 #endif
 
+/* Compiler barrier: the scalars of a row just stored are then broadcast
+ * from memory (one instruction) instead of being extracted lane by lane
+ * from registers the compiler keeps alive for it. */
+#if defined(__GNUC__) && !defined(__OPTIMIZE_SIZE__)
+#define FENCE() __asm__ __volatile__("" ::: "memory")
+#else
+#define FENCE() ((void)0)
+#endif
+
 static inline vrow vld(const double *p)
 {
     vrow r;
@@ -144,25 +153,124 @@ static inline vrow vsub(vrow a, vrow b)
     return a;
 }
 
-/* all finite?  v * 0 is 0 for a finite v and NaN otherwise; four
- * independent sums keep the check off the critical path. */
+/* all finite?  v * 0 is 0 for a finite v and NaN otherwise; summed in
+ * independent vector lanes, off the critical path. */
 static int all_finite(const double *v, int n)
 {
-    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+    vec_t a = {0}, b = {0};
+    double s = 0.0;
     int i;
-    for (i = 0; i + 4 <= n; i += 4) {
-        s0 += v[i] * 0.0;
-        s1 += v[i + 1] * 0.0;
-        s2 += v[i + 2] * 0.0;
-        s3 += v[i + 3] * 0.0;
+    for (i = 0; i + 2 * VL <= n; i += 2 * VL) {
+        a += VLOAD(v + i) * 0.0;
+        b += VLOAD(v + i + VL) * 0.0;
     }
-    for (; i < n; i++) s0 += v[i] * 0.0;
-    return (s0 + s1) + (s2 + s3) == 0.0;
+    for (; i < n; i++) s += v[i] * 0.0;
+    a += b;
+    {
+        double t[VL];
+        int k;
+        memcpy(t, &a, sizeof t);
+        for (k = 0; k < VL; k++) s += t[k];
+    }
+    return s == 0.0;
 }
 
 /* Start of row i in a packed upper triangle of an n x n matrix. */
 #define PK0(i, n) ((i) * (n) - (i) * ((i) - 1) / 2)
 
+#if VL == 4 && W == 8 && defined(__GNUC__) && !defined(__clang__) && !defined(LKF_NO_SHUFFLE)
+/*
+ * The symmetric 8 x 8 helpers on whole vectors (GCC's __builtin_shuffle):
+ * no scalar stores into rows that are then loaded as vectors (which would
+ * defeat store forwarding), fewer instructions than element by element.
+ * Pure data movement: the same results as the scalar versions below.
+ */
+#define LKF_VSYM 1
+typedef long long vmask_t __attribute__((vector_size(32)));
+#define SHUF(a, b, i0, i1, i2, i3) __builtin_shuffle((a), (b), (vmask_t){i0, i1, i2, i3})
+
+/* 4 x 4 transpose of rows a..d */
+static inline void transpose4(vec_t a, vec_t b, vec_t c, vec_t d, vec_t *o0, vec_t *o1,
+                              vec_t *o2, vec_t *o3)
+{
+    const vec_t t0 = SHUF(a, b, 0, 4, 2, 6), t1 = SHUF(a, b, 1, 5, 3, 7);
+    const vec_t t2 = SHUF(c, d, 0, 4, 2, 6), t3 = SHUF(c, d, 1, 5, 3, 7);
+    *o0 = SHUF(t0, t2, 0, 1, 4, 5);
+    *o1 = SHUF(t1, t3, 0, 1, 4, 5);
+    *o2 = SHUF(t0, t2, 2, 3, 6, 7);
+    *o3 = SHUF(t1, t3, 2, 3, 6, 7);
+}
+
+/* lower triangle := upper triangle of the 8 rows r */
+static inline void mirror8(vrow r[8])
+{
+    vec_t t0, t1, t2, t3;
+    int b;
+    transpose4(r[0].v[1], r[1].v[1], r[2].v[1], r[3].v[1],
+               &r[4].v[0], &r[5].v[0], &r[6].v[0], &r[7].v[0]);
+    for (b = 0; b < 2; b++) {
+        transpose4(r[4 * b].v[b], r[4 * b + 1].v[b], r[4 * b + 2].v[b], r[4 * b + 3].v[b],
+                   &t0, &t1, &t2, &t3);
+        (void)t0;
+        r[4 * b + 1].v[b] = SHUF(r[4 * b + 1].v[b], t1, 4, 1, 2, 3);
+        r[4 * b + 2].v[b] = SHUF(r[4 * b + 2].v[b], t2, 4, 5, 2, 3);
+        r[4 * b + 3].v[b] = SHUF(r[4 * b + 3].v[b], t3, 4, 5, 6, 3);
+    }
+}
+
+/* lanes c0 .. c0+3 with column index < n kept, the others 0 */
+static inline vec_t mask_cols(vec_t v, int c0, int n)
+{
+    const vmask_t idx = {c0, c0 + 1, c0 + 2, c0 + 3};
+    return (vec_t)((vmask_t)v & (idx < (long long)n));
+}
+
+LKF_INLINE void mirror_upper(double P[W][W], int n)
+{
+    vrow r[W];
+    int i;
+    (void)n;                             /* the padding is 0 on both sides */
+    for (i = 0; i < W; i++) r[i] = vld(P[i]);
+    mirror8(r);
+    for (i = 0; i < W; i++) vst(P[i], r[i]);
+}
+
+/* P += Q (packed upper, n) on the upper triangle, then mirrored.  Row i of
+ * Q as vectors: loaded from the packed array at offset PK0(i) - i, so that
+ * lane j holds Q_ij for i <= j < n; lanes j >= n are masked to 0 (padding)
+ * and lanes j < i (the lower triangle) are overwritten by the mirror. */
+LKF_INLINE void add_packed_mirror(double P[W][W], const double *Q, int n)
+{
+    double qb[LKF_NPACK(W) + W];
+    vrow r[W];
+    int i, k;
+    memcpy(qb, Q, 8u * (size_t)LKF_NPACK(n));
+    vst(qb + LKF_NPACK(n), vzero());
+    for (i = 0; i < W; i++) r[i] = vld(P[i]);
+    UNROLL for (i = 0; i < n; i++)
+        for (k = 0; k < NV; k++)
+            r[i].v[k] += mask_cols(VLOAD(qb + PK0(i, n) - i + VL * k), VL * k, n);
+    mirror8(r);
+    for (i = 0; i < W; i++) vst(P[i], r[i]);
+}
+
+/* x (n) and the full symmetric P (rows < n; the padding is not touched, the
+ * caller keeps it 0) from a record.  The vector loads reach at most 8 W
+ * bytes past the packed P, inside LKF_RECORD_MAX. */
+LKF_INLINE void unpack_xp(const uint8_t *rec, double *x, double P[W][W], int n)
+{
+    const double *pk = (const double *)(const void *)(rec + 8u * (size_t)n);
+    vrow r[W];
+    int i, k;
+    memcpy(x, rec, 8u * (size_t)n);
+    for (i = 0; i < W; i++) r[i] = vzero();
+    UNROLL for (i = 0; i < n; i++)
+        for (k = 0; k < NV; k++)
+            r[i].v[k] = mask_cols(VLOAD(pk + PK0(i, n) - i + VL * k), VL * k, n);
+    mirror8(r);
+    UNROLL for (i = 0; i < n; i++) vst(P[i], r[i]);
+}
+#else
 /* P[j][i] = P[i][j] for i < j < n: exact symmetry from the upper triangle. */
 LKF_INLINE void mirror_upper(double P[W][W], int n)
 {
@@ -183,14 +291,6 @@ LKF_INLINE void add_packed_mirror(double P[W][W], const double *Q, int n)
         }
 }
 
-/* Record payload <-> x (W, zero-padded) and full symmetric P. */
-LKF_INLINE void pack_xp(uint8_t *rec, const double *x, const double *P /* W x W */, int n)
-{
-    int i;
-    memcpy(rec, x, 8u * (size_t)n);
-    UNROLL for (i = 0; i < n; i++)
-        memcpy(rec + 8u * (size_t)(n + PK0(i, n)), P + (W + 1) * i, 8u * (size_t)(n - i));
-}
 /* The padding of x and P is not touched (the caller keeps it zero). */
 LKF_INLINE void unpack_xp(const uint8_t *rec, double *x, double P[W][W], int n)
 {
@@ -199,6 +299,16 @@ LKF_INLINE void unpack_xp(const uint8_t *rec, double *x, double P[W][W], int n)
     UNROLL for (i = 0; i < n; i++)
         memcpy(&P[i][i], rec + 8u * (size_t)(n + PK0(i, n)), 8u * (size_t)(n - i));
     mirror_upper(P, n);
+}
+#endif
+
+/* Record payload <-> x (W, zero-padded) and full symmetric P. */
+LKF_INLINE void pack_xp(uint8_t *rec, const double *x, const double *P /* W x W */, int n)
+{
+    int i;
+    memcpy(rec, x, 8u * (size_t)n);
+    UNROLL for (i = 0; i < n; i++)
+        memcpy(rec + 8u * (size_t)(n + PK0(i, n)), P + (W + 1) * i, 8u * (size_t)(n - i));
 }
 
 /*
@@ -249,9 +359,10 @@ LKF_INLINE void apply_F(const lkf_sparse_t *F, const fsplit_t *s,
  *   G = F A  = d .* A (rows scaled) + sum_N v A[c] into G[r]
  *   P = G F' = G .* d' (columns scaled) + sum_N v G[., c] into P[., r]
  * so the common case (a diagonal plus a few couplings, the 7-state model
- * has 7 + 3) costs a few row operations and no transpose.  Q is packed and
- * added to the upper triangle, which is then mirrored: P is exactly
- * symmetric.  P may be A.  Rows >= nr of G and P are not written.
+ * has 7 + 3) costs a few row operations and no transpose; the column
+ * operations only touch the upper triangle.  Q is packed and added to the
+ * upper triangle, which is then mirrored: P is exactly symmetric.  P may be
+ * A.  Rows >= nr of G and P are not written.
  */
 LKF_INLINE void sandwich(const lkf_sparse_t *F, const fsplit_t *s,
                          const double *A /* W x W */, const double *Q,
@@ -268,7 +379,7 @@ LKF_INLINE void sandwich(const lkf_sparse_t *F, const fsplit_t *s,
     for (e = 0; e < s->nc; e++) {
         const int k = s->off[e], r = F->row[k], c = F->col[k];
         const double v = F->val[k];
-        UNROLL for (i = 0; i < nr; i++) P[i][r] += v * G[i][c];
+        for (i = 0; i <= r; i++) P[i][r] += v * G[i][c];   /* upper part */
     }
     add_packed_mirror(P, Q, n);
 }
@@ -419,21 +530,34 @@ lkf_status_t lkf_predict(lkf_t *kf, const lkf_sparse_t *F, const double *Q,
  *     P+[i] = P[i] - K_i s + (r K_i - t_i) K,
  * two row operations, and the upper triangle is mirrored: exact symmetry.
  */
-LKF_INLINE void joseph_n(lkf_t *kf, const lkf_row_t *h, double nu, double r,
-                         double S, int n, int nr)
+LKF_INLINE lkf_status_t update_n(lkf_t *kf, const lkf_row_t *h, double z, double d,
+                                 double r, lkf_update_info_t *info, int n, int nr)
 {
     double sm[W], K[W], t[W];
     vrow s = vzero(), Kv, tv;
-    const double iS = 1.0 / S;
-    double hs = 0.0;
+    double hs = 0.0, hx = 0.0, nu, S, iS;
     int i, e;
+    /* s = P h' = sum_e h_e P[idx_e] (P symmetric: rows, not columns) */
     for (e = 0; e < h->nnz; e++) s = vfma(s, h->val[e], vld(kf->P[h->idx[e]]));
     vst(sm, s);
-    for (e = 0; e < h->nnz; e++) hs += h->val[e] * sm[h->idx[e]];
+    for (e = 0; e < h->nnz; e++) {
+        hs += h->val[e] * sm[h->idx[e]];
+        hx += h->val[e] * kf->x[h->idx[e]];
+    }
+    nu = z - (hx + d);
+    S = hs + r;
+    if (!(S > 0.0) || !finite(S) || !finite(nu)) return LKF_E_NOT_PD;
+    if (info) {
+        info->innovation = nu;
+        info->innovation_var = S;
+        info->test_ratio = nu * nu / S;
+    }
+    iS = 1.0 / S;
     Kv = vscale(s, iS);
     tv = vfms_from(s, hs, Kv, 0);
     vst(K, Kv);
     vst(t, tv);
+    FENCE();
     UNROLL for (i = 0; i < nr; i++) {
         vrow p = vld(kf->P[i]);
         p = vfms_from(p, K[i], s, i);
@@ -442,26 +566,18 @@ LKF_INLINE void joseph_n(lkf_t *kf, const lkf_row_t *h, double nu, double r,
     }
     vst(kf->x, vfma(vld(kf->x), nu, Kv));
     mirror_upper(kf->P, n);
+    return LKF_OK;
 }
-
 lkf_status_t lkf_update_scalar(lkf_t *kf, const lkf_row_t *h, double z,
                                double d, double r, lkf_update_info_t *info)
 {
-    double nu, S;
+    lkf_status_t st;
     if (!kf || !h) return LKF_E_ARG;
     if (!row_ok(h, kf->n)) return LKF_E_ARG;
     if (!finite(z) || !finite(d) || !finite(r)) return LKF_E_NONFINITE;
     if (!(r > 0.0)) return LKF_E_ARG;
-    nu = z - (row_dot(h, kf->x) + d);
-    S = row_quad(kf, h, h) + r;
-    if (!(S > 0.0) || !finite(S) || !finite(nu)) return LKF_E_NOT_PD;
-    if (info) {
-        info->innovation = nu;
-        info->innovation_var = S;
-        info->test_ratio = nu * nu / S;
-    }
-    CALL_N(, joseph_n, kf->n, kf, h, nu, r, S);
-    return LKF_OK;
+    CALL_N(st =, update_n, kf->n, kf, h, z, d, r, info);
+    return st;
 }
 
 lkf_status_t lkf_innovation(const lkf_t *kf, int m, const lkf_row_t *H,
@@ -675,6 +791,7 @@ LKF_INLINE int rts_step(lkf_rts_t *ws, const lkf_sparse_t *F, const fsplit_t *s,
     sandwich(F, s, &ws->Pf[0][0], Q, C, U, n, nr);
     /* D = P_s1 - P_p */
     UNROLL for (i = 0; i < nr; i++) vst(D[i], vsub(vld(ws->Ps[i]), vld(U[i])));
+    FENCE();
     /* padding rows (generic path only): identity, so their solution is 0 */
     for (i = n; i < nr; i++) U[i][i] = 1.0;
     /* LDL' with the forward substitution of FP (into Y = C) */
@@ -692,15 +809,18 @@ LKF_INLINE int rts_step(lkf_rts_t *ws, const lkf_sparse_t *F, const fsplit_t *s,
         ip = 1.0 / p;
         vst(Us[i], vscale(a, ip));
         vst(C[i], vscale(y, ip));
+        FENCE();
     }
     /* back substitution: C' in place of Y */
     UNROLL for (i = nr - 1; i >= 0; i--) {
         vrow c = vld(C[i]);
         UNROLL for (m = i + 1; m < nr; m++) c = vfms_from(c, Us[i][m], vld(C[m]), 0);
         vst(C[i], c);
+        FENCE();
     }
     /* C holds C' (C[m][i] = C_im).  x_s = x_f + sum_m dx_m C'[m] */
     vst(dx, vsub(vld(ws->xs), vld(xp)));
+    FENCE();
     xs = vld(xf);
     UNROLL for (m = 0; m < nr; m++) xs = vfma(xs, dx[m], vld(C[m]));
     vst(ws->xs, xs);
@@ -710,6 +830,7 @@ LKF_INLINE int rts_step(lkf_rts_t *ws, const lkf_sparse_t *F, const fsplit_t *s,
         UNROLL for (m = 0; m < nr; m++) acc = vfma(acc, D[i][m], vld(C[m]));
         vst(D[i], acc);
     }
+    FENCE();
     /* P_s = P_f + C E, upper triangle, then mirrored */
     UNROLL for (i = 0; i < nr; i++) {
         vrow p = vld(ws->Pf[i]);
@@ -733,7 +854,10 @@ LKF_INLINE lkf_status_t smooth_n(lkf_rts_t *ws, const lkf_storage_t *st,
 
     if (st->read(st->ctx, nrec - 1, ws->rec, size) != 0) return LKF_E_STORAGE;
     unpack_xp(ws->rec, ws->xs, ws->Ps, n);
-    memcpy(ws->user_next, ws->rec + size - user_bytes, user_bytes);
+    /* LKF_USER_MAX bytes, a constant-size copy: ws->rec has room for them
+     * past any record's payload (LKF_RECORD_MAX), user_next is as large, and
+     * the callback reads only its user_bytes. */
+    memcpy(ws->user_next, ws->rec + size - user_bytes, LKF_USER_MAX);
     vst(xf, vzero());                    /* its padding stays 0 */
 
     for (k = nrec - 1; k-- > 0;) {
@@ -751,7 +875,7 @@ LKF_INLINE lkf_status_t smooth_n(lkf_rts_t *ws, const lkf_storage_t *st,
 
         /* Rewrite record k with the smoothed estimate; its user bytes stay
          * in place (and describe the transition into k: next step's F). */
-        memcpy(ws->user_next, ws->rec + size - user_bytes, user_bytes);
+        memcpy(ws->user_next, ws->rec + size - user_bytes, LKF_USER_MAX);
         pack_xp(ws->rec, ws->xs, &ws->Ps[0][0], n);
         if (st->write(st->ctx, k, ws->rec, size) != 0) return LKF_E_STORAGE;
     }

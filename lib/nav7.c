@@ -112,13 +112,6 @@ static void dt_terms(const nav7_const_t *c, double dt, nav7_cache_t *t)
     t->q_kk_colored = 2.0 * sc2 * Tc * Tc * nav7_g(dt / Tc);
 }
 
-static void set_entry(lkf_sparse_t *F, int e, int r, int col, double v)
-{
-    F->row[e] = (uint8_t)r;
-    F->col[e] = (uint8_t)col;
-    F->val[e] = v;
-}
-
 void nav7_transition(const nav7_const_t *c, nav7_cache_t *cache, double dt,
                      const double du[3], double t_nolock, lkf_sparse_t *F,
                      double Q[LKF_NPACK(NAV7_N)], double u[NAV7_N])
@@ -129,7 +122,6 @@ void nav7_transition(const nav7_const_t *c, nav7_cache_t *cache, double dt,
     const double Tg = p->gyro_colored_tau, Tc = p->compass_colored_tau;
     const double sc2 = p->compass_colored_sigma * p->compass_colored_sigma;
     double vn = 0.0, ve = 0.0, k[2], qiso, qkk, fk;
-    int i;
 
     if (cache) {
         if (cache->dt != dt) dt_terms(c, dt, cache);
@@ -147,42 +139,62 @@ void nav7_transition(const nav7_const_t *c, nav7_cache_t *cache, double dt,
     k[1] = vn;
 
     /* F_y = J F_x J: the off-diagonals linking p, psi to their drivers flip
-     * sign (nav7.h). 10 non-zeros. */
-    fk = Tc * t->ec;
-    set_entry(F, 0, NAV7_PN, NAV7_PN, 1.0);
-    set_entry(F, 1, NAV7_PE, NAV7_PE, 1.0);
-    set_entry(F, 2, NAV7_PSI, NAV7_PSI, 1.0);
-    set_entry(F, 3, NAV7_BG, NAV7_BG, 1.0 - t->eg);
-    set_entry(F, 4, NAV7_CPSI, NAV7_CPSI, 1.0 - t->ec);
-    set_entry(F, 5, NAV7_CN, NAV7_CN, 1.0 - t->ef);
-    set_entry(F, 6, NAV7_CE, NAV7_CE, 1.0 - t->ef);
-    set_entry(F, 7, NAV7_PSI, NAV7_BG, -Tg * t->eg);
-    set_entry(F, 8, NAV7_PN, NAV7_CPSI, -k[0] * fk);
-    set_entry(F, 9, NAV7_PE, NAV7_CPSI, -k[1] * fk);
-    F->nnz = 10;
+     * sign (nav7.h). 10 non-zeros, in a fixed order. */
+    {
+        static const uint8_t rows[10] = {NAV7_PN, NAV7_PE, NAV7_PSI, NAV7_BG, NAV7_CPSI,
+                                         NAV7_CN, NAV7_CE, NAV7_PSI, NAV7_PN, NAV7_PE};
+        static const uint8_t cols[10] = {NAV7_PN, NAV7_PE, NAV7_PSI, NAV7_BG, NAV7_CPSI,
+                                         NAV7_CN, NAV7_CE, NAV7_BG, NAV7_CPSI, NAV7_CPSI};
+        fk = Tc * t->ec;
+        memcpy(F->row, rows, sizeof rows);
+        memcpy(F->col, cols, sizeof cols);
+        F->val[0] = 1.0;
+        F->val[1] = 1.0;
+        F->val[2] = 1.0;
+        F->val[3] = 1.0 - t->eg;
+        F->val[4] = 1.0 - t->ec;
+        F->val[5] = 1.0 - t->ef;
+        F->val[6] = 1.0 - t->ef;
+        F->val[7] = -Tg * t->eg;
+        F->val[8] = -k[0] * fk;
+        F->val[9] = -k[1] * fk;
+        F->nnz = 10;
+    }
 
-    /* Q_y = J Q_x J, exact integrals of docs/MODEL.md §5. */
-    memset(Q, 0, LKF_NPACK(NAV7_N) * sizeof Q[0]);
+    /* Q_y = J Q_x J, exact integrals of docs/MODEL.md §5.  Every packed
+     * element written, in order (straight-line stores, no memset). */
     qiso = (c->q_dp_white + c->q_dp_angle * (vn * vn + ve * ve)) * dt +
            p->nolock_q * t_nolock;
     qkk = t->q_kk_colored + c->q_dp_compass * dt;
-    Q[PK(NAV7_PN, NAV7_PN)] = qkk * k[0] * k[0] + qiso;
-    Q[PK(NAV7_PN, NAV7_PE)] = qkk * k[0] * k[1];
-    Q[PK(NAV7_PE, NAV7_PE)] = qkk * k[1] * k[1] + qiso;
-    Q[PK(NAV7_PN, NAV7_CPSI)] = -k[0] * sc2 * Tc * t->ec * t->ec;
-    Q[PK(NAV7_PE, NAV7_CPSI)] = -k[1] * sc2 * Tc * t->ec * t->ec;
-    Q[PK(NAV7_PSI, NAV7_PSI)] = t->q_dpsi;
-    Q[PK(NAV7_PSI, NAV7_BG)] = -t->q_dpsi_bg;
-    Q[PK(NAV7_BG, NAV7_BG)] = t->q_bg;
-    Q[PK(NAV7_CPSI, NAV7_CPSI)] = t->q_cpsi;
-    Q[PK(NAV7_CN, NAV7_CN)] = t->q_fix;
-    Q[PK(NAV7_CE, NAV7_CE)] = t->q_fix;
+    /* row p_N: (PN,PN) (PN,PE) (PN,PSI) (PN,BG) (PN,CPSI) (PN,CN) (PN,CE) */
+    Q[0] = qkk * k[0] * k[0] + qiso; Q[1] = qkk * k[0] * k[1]; Q[2] = 0.0; Q[3] = 0.0;
+    Q[4] = -k[0] * sc2 * Tc * t->ec * t->ec; Q[5] = 0.0; Q[6] = 0.0;
+    /* row p_E: (PE,PE) (PE,PSI) (PE,BG) (PE,CPSI) (PE,CN) (PE,CE) */
+    Q[7] = qkk * k[1] * k[1] + qiso; Q[8] = 0.0; Q[9] = 0.0; Q[10] = -k[1] * sc2 * Tc * t->ec * t->ec;
+    Q[11] = 0.0; Q[12] = 0.0;
+    /* row psi: (PSI,PSI) (PSI,BG) (PSI,CPSI) (PSI,CN) (PSI,CE) */
+    Q[13] = t->q_dpsi; Q[14] = -t->q_dpsi_bg; Q[15] = 0.0; Q[16] = 0.0; Q[17] = 0.0;
+    /* rows b_g, c_psi, c_N, c_E */
+    Q[18] = t->q_bg; Q[19] = 0.0; Q[20] = 0.0; Q[21] = 0.0;
+    Q[22] = t->q_cpsi; Q[23] = 0.0; Q[24] = 0.0;
+    Q[25] = t->q_fix; Q[26] = 0.0;
+    Q[27] = t->q_fix;
 
-    for (i = 0; i < NAV7_N; i++) u[i] = 0.0;
     u[NAV7_PN] = du[0];
     u[NAV7_PE] = du[1];
     u[NAV7_PSI] = du[2];
+    u[NAV7_BG] = 0.0;
+    u[NAV7_CPSI] = 0.0;
+    u[NAV7_CN] = 0.0;
+    u[NAV7_CE] = 0.0;
 }
+
+/* The packed indices above are those of PK (checked at compile time). */
+typedef char nav7_pk_check[(PK(NAV7_PN, NAV7_CPSI) == 4 && PK(NAV7_PE, NAV7_PE) == 7 &&
+                            PK(NAV7_PE, NAV7_CPSI) == 10 && PK(NAV7_PSI, NAV7_PSI) == 13 &&
+                            PK(NAV7_PSI, NAV7_BG) == 14 && PK(NAV7_BG, NAV7_BG) == 18 &&
+                            PK(NAV7_CPSI, NAV7_CPSI) == 22 && PK(NAV7_CN, NAV7_CN) == 25 &&
+                            PK(NAV7_CE, NAV7_CE) == 27) ? 1 : -1];
 
 void nav7_rows_fix(lkf_row_t H[2])
 {
