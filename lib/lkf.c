@@ -155,7 +155,7 @@ static inline vrow vsub(vrow a, vrow b)
 
 /* all finite?  v * 0 is 0 for a finite v and NaN otherwise; summed in
  * independent vector lanes, off the critical path. */
-static int all_finite(const double *v, int n)
+LKF_INLINE int all_finite(const double *v, int n)
 {
     vec_t a = {0}, b = {0};
     double s = 0.0;
@@ -851,6 +851,13 @@ LKF_INLINE lkf_status_t smooth_n(lkf_rts_t *ws, const lkf_storage_t *st,
     double Q[LKF_NPACK(LKF_NMAX)], u[W], xf[W];
     const size_t size = lkf_record_size(n, user_bytes);
     uint64_t k;
+    /* The sparsity pattern of the last validated F and its diagonal
+     * entries: a transition with the same pattern (the usual case) is only
+     * checked for finite values and its diagonal re-summed. */
+    uint8_t prow[LKF_NNZ_MAX], pcol[LKF_NNZ_MAX], dg[LKF_NNZ_MAX];
+    int pnnz = -1, nd = 0;
+
+    memset(&F, 0, sizeof F);
 
     if (st->read(st->ctx, nrec - 1, ws->rec, size) != 0) return LKF_E_STORAGE;
     unpack_xp(ws->rec, ws->xs, ws->Ps, n);
@@ -868,9 +875,23 @@ LKF_INLINE lkf_status_t smooth_n(lkf_rts_t *ws, const lkf_storage_t *st,
         memset(Q, 0, sizeof Q);
         vst(u, vzero());
         if (transition(ctx, ws->user_next, &F, Q, u) != 0) return LKF_E_CALLBACK;
-        if (split_F(&F, n, &fs) != LKF_OK || !all_finite(Q, LKF_NPACK(n)) ||
-            !all_finite(u, n))
-            return LKF_E_CALLBACK;
+        if (F.nnz == pnnz && memcmp(F.row, prow, sizeof prow) == 0 &&
+            memcmp(F.col, pcol, sizeof pcol) == 0) {
+            int j;
+            if (!all_finite(F.val, F.nnz)) return LKF_E_CALLBACK;
+            vst(fs.d, vzero());
+            for (j = 0; j < nd; j++) fs.d[F.row[dg[j]]] += F.val[dg[j]];
+        } else {
+            int e;
+            pnnz = -1;
+            if (split_F(&F, n, &fs) != LKF_OK) return LKF_E_CALLBACK;
+            memcpy(prow, F.row, sizeof prow);
+            memcpy(pcol, F.col, sizeof pcol);
+            pnnz = F.nnz;
+            for (e = 0, nd = 0; e < F.nnz; e++)
+                if (F.row[e] == F.col[e]) dg[nd++] = (uint8_t)e;
+        }
+        if (!all_finite(Q, LKF_NPACK(n)) || !all_finite(u, n)) return LKF_E_CALLBACK;
         if (rts_step(ws, &F, &fs, Q, u, xf, n, nr) != 0) return LKF_E_NOT_PD;
 
         /* Rewrite record k with the smoothed estimate; its user bytes stay

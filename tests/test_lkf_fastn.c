@@ -273,6 +273,26 @@ static int bad_q_transition(void *ctx, const uint8_t *ub, lkf_sparse_t *F, doubl
     return 0;
 }
 
+/* Valid transitions, then on call `bad_at` a NaN in F (same sparsity
+ * pattern: the smoother's cached-pattern path) or, on call `bad_at` + 100,
+ * a row index out of range. */
+typedef struct { int calls, bad_at, kind; } badctx_t;
+static int bad_f_transition(void *ctx, const uint8_t *ub, lkf_sparse_t *F, double *Q, double *u)
+{
+    badctx_t *c = (badctx_t *)ctx;
+    int i;
+    (void)ub; (void)u;
+    for (i = 0; i < N; i++) lkf_sparse_add(F, i, i, 0.99);
+    lkf_sparse_add(F, 0, 4, 0.1);
+    for (i = 0; i < LKF_NPACK(N); i++) Q[i] = 0.0;
+    Q[0] = 0.01;
+    if (++c->calls == c->bad_at) {
+        if (c->kind == 0) F->val[5] = NAN;
+        else F->row[5] = N;
+    }
+    return 0;
+}
+
 static void failures_agree_between_paths(void **st)
 {
     static uint8_t bufa[8 * 400], bufb[8 * 400];
@@ -305,6 +325,23 @@ static void failures_agree_between_paths(void **st)
     assert_int_equal(lkf_smooth(&wa, &sa, N, 4, 8, bad_q_transition, NULL), LKF_E_NOT_PD);
     assert_int_equal(gen_lkf_smooth(&wb, &sb, N, 4, 8, bad_q_transition, NULL), LKF_E_NOT_PD);
     assert_memory_equal(bufa, bufb, sizeof bufa);
+    {
+        int kind;
+        for (kind = 0; kind < 2; kind++) {
+            badctx_t ca = {0, 4, 0}, cb = {0, 4, 0}, ok = {0, 1000, 0};   /* call 4 fails */
+            ca.kind = cb.kind = kind;
+            assert_int_equal(lkf_smooth(&wa, &sa, N, 4, 8, bad_f_transition, &ca), LKF_E_CALLBACK);
+            assert_int_equal(gen_lkf_smooth(&wb, &sb, N, 4, 8, bad_f_transition, &cb), LKF_E_CALLBACK);
+            assert_int_equal(ca.calls, 4);
+            assert_int_equal(cb.calls, 4);
+            assert_memory_equal(bufa, bufb, sizeof bufa);
+            assert_int_equal(lkf_smooth(&wa, &sa, N, 4, 8, bad_f_transition, &ok), LKF_OK);
+            assert_int_equal(ok.calls, 7);
+            ok.calls = 0;
+            assert_int_equal(gen_lkf_smooth(&wb, &sb, N, 4, 8, bad_f_transition, &ok), LKF_OK);
+            assert_memory_equal(bufa, bufb, sizeof bufa);
+        }
+    }
 }
 
 int main(void)
