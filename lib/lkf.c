@@ -157,15 +157,11 @@ static inline vrow vsub(vrow a, vrow b)
  * independent vector lanes, off the critical path. */
 LKF_INLINE int all_finite(const double *v, int n)
 {
-    vec_t a = {0}, b = {0};
+    vec_t a = {0};
     double s = 0.0;
     int i;
-    for (i = 0; i + 2 * VL <= n; i += 2 * VL) {
-        a += VLOAD(v + i) * 0.0;
-        b += VLOAD(v + i + VL) * 0.0;
-    }
+    for (i = 0; i + VL <= n; i += VL) a += VLOAD(v + i) * 0.0;
     for (; i < n; i++) s += v[i] * 0.0;
-    a += b;
     {
         double t[VL];
         int k;
@@ -218,12 +214,10 @@ static inline void mirror8(vrow r[8])
     }
 }
 
-/* lanes c0 .. c0+3 with column index < n kept, the others 0 */
-static inline vec_t mask_cols(vec_t v, int c0, int n)
-{
-    const vmask_t idx = {c0, c0 + 1, c0 + 2, c0 + 3};
-    return (vec_t)((vmask_t)v & (idx < (long long)n));
-}
+/* v with its lanes of column index c0 + l >= n set to 0 (a macro: a
+ * function returning a 32-byte vector would change the ABI without AVX) */
+#define MASK_COLS(v, c0, n) \
+    ((vec_t)((vmask_t)(v) & ((vmask_t){(c0), (c0) + 1, (c0) + 2, (c0) + 3} < (long long)(n))))
 
 LKF_INLINE void mirror_upper(double P[W][W], int n)
 {
@@ -244,12 +238,14 @@ LKF_INLINE void add_packed_mirror(double P[W][W], const double *Q, int n)
     double qb[LKF_NPACK(W) + W];
     vrow r[W];
     int i, k;
-    memcpy(qb, Q, 8u * (size_t)LKF_NPACK(n));
-    vst(qb + LKF_NPACK(n), vzero());
+    const int np = LKF_NPACK(n) < LKF_NPACK(W) ? LKF_NPACK(n) : LKF_NPACK(W);
+    for (i = 0; i + VL <= np; i += VL) VSTORE(qb + i, VLOAD(Q + i));
+    memcpy(qb + i, Q + i, 8u * (size_t)(np - i));
+    vst(qb + np, vzero());
     for (i = 0; i < W; i++) r[i] = vld(P[i]);
     UNROLL for (i = 0; i < n; i++)
         for (k = 0; k < NV; k++)
-            r[i].v[k] += mask_cols(VLOAD(qb + PK0(i, n) - i + VL * k), VL * k, n);
+            r[i].v[k] += MASK_COLS(VLOAD(qb + PK0(i, n) - i + VL * k), VL * k, n);
     mirror8(r);
     for (i = 0; i < W; i++) vst(P[i], r[i]);
 }
@@ -257,18 +253,41 @@ LKF_INLINE void add_packed_mirror(double P[W][W], const double *Q, int n)
 /* x (n) and the full symmetric P (rows < n; the padding is not touched, the
  * caller keeps it 0) from a record.  The vector loads reach at most 8 W
  * bytes past the packed P, inside LKF_RECORD_MAX. */
-LKF_INLINE void unpack_xp(const uint8_t *rec, double *x, double P[W][W], int n)
+LKF_INLINE void unpack_rows(const uint8_t *rec, vrow r[W], int n)
 {
     const double *pk = (const double *)(const void *)(rec + 8u * (size_t)n);
-    vrow r[W];
     int i, k;
-    memcpy(x, rec, 8u * (size_t)n);
     for (i = 0; i < W; i++) r[i] = vzero();
     UNROLL for (i = 0; i < n; i++)
         for (k = 0; k < NV; k++)
-            r[i].v[k] = mask_cols(VLOAD(pk + PK0(i, n) - i + VL * k), VL * k, n);
+            r[i].v[k] = MASK_COLS(VLOAD(pk + PK0(i, n) - i + VL * k), VL * k, n);
     mirror8(r);
+}
+LKF_INLINE void unpack_xp(const uint8_t *rec, double *x, double P[W][W], int n)
+{
+    vrow r[W];
+    int i;
+    memcpy(x, rec, 8u * (size_t)n);
+    unpack_rows(rec, r, n);
     UNROLL for (i = 0; i < n; i++) vst(P[i], r[i]);
+}
+/* P (n x n row-major, caller's) from a record: rows written whole (W
+ * doubles, the tail overwritten by the next row) while that stays inside
+ * the n x n array, the last ones exactly. */
+LKF_INLINE void unpack_dense(const uint8_t *rec, double *P, int n)
+{
+    vrow r[W];
+    int i;
+    unpack_rows(rec, r, n);
+    UNROLL for (i = 0; i < n; i++) {
+        if (i * n + W <= n * n) {
+            vst(P + i * n, r[i]);
+        } else {
+            double t[W];
+            vst(t, r[i]);
+            memcpy(P + i * n, t, 8u * (size_t)n);
+        }
+    }
 }
 #else
 /* P[j][i] = P[i][j] for i < j < n: exact symmetry from the upper triangle. */
@@ -733,6 +752,10 @@ LKF_INLINE void load_n(const uint8_t *rec, double *x, double *P, int n, int nr)
     int i, j;
     (void)nr;
     if (x) memcpy(x, rec, 8u * (size_t)n);
+#ifdef LKF_VSYM
+    if (P) unpack_dense(rec, P, n);
+    (void)buf; (void)i; (void)j;
+#else
     if (P) {
         memcpy(buf, rec + 8u * (size_t)n, 8u * (size_t)LKF_NPACK(n));
         UNROLL for (i = 0; i < n; i++)
@@ -742,6 +765,7 @@ LKF_INLINE void load_n(const uint8_t *rec, double *x, double *P, int n, int nr)
                 P[j * n + i] = v;
             }
     }
+#endif
 }
 
 lkf_status_t lkf_load(const lkf_storage_t *st, int n, size_t user_bytes,
@@ -858,6 +882,7 @@ LKF_INLINE lkf_status_t smooth_n(lkf_rts_t *ws, const lkf_storage_t *st,
     int pnnz = -1, nd = 0;
 
     memset(&F, 0, sizeof F);
+    memset(&fs, 0, sizeof fs);
 
     if (st->read(st->ctx, nrec - 1, ws->rec, size) != 0) return LKF_E_STORAGE;
     unpack_xp(ws->rec, ws->xs, ws->Ps, n);

@@ -38,8 +38,12 @@
  * LKF_FAST_N (default 7, the dimension of aidnav's navigation model; 0
  * disables it), the kernels are instantiated with n as a compile-time
  * constant and unroll completely; every other n runs the same kernels with
- * a runtime n.  Both paths give bit-identical results (tests/test_lkf_fastn.c
- * checks it).  When compiled with -Os only the runtime-n path is built.
+ * a runtime n.  Both paths do the same operations in the same order (the
+ * padding contributes exact zeros), so they agree bit for bit wherever the
+ * compiler fuses the same multiply-adds in both: tests/test_lkf_fastn.c
+ * checks it for the build at hand (bit-identical for the x86-64 vector
+ * build; the scalar fallback with -ffp-contract=fast may differ in the last
+ * bit).  When compiled with -Os only the runtime-n path is built.
  *
  * Storage record k (see lkf_store / lkf_load), little or native endian as the
  * machine writes doubles, size lkf_record_size(n, user_bytes):
