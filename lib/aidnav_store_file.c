@@ -79,6 +79,9 @@ int aidnav_file_create(aidnav_file_t *fs, const char *path,
         return fail(fs, "bad storage parameters");
     fs->f = fopen(path, "w+b");
     if (!fs->f) return fail(fs, "cannot create storage file: %s", strerror(errno));
+    /* All I/O is by whole blocks (the buffer above): stdio's own buffer
+     * would only split each block into more system calls. */
+    setvbuf(fs->f, NULL, _IONBF, 0);
     fs->hdr = *hdr;
     fs->hdr.count = 0;
     fs->hdr.state = 0;
@@ -103,6 +106,7 @@ int aidnav_file_open(aidnav_file_t *fs, const char *path,
     if (!path) return fail(fs, "no path");
     fs->f = fopen(path, "r+b");
     if (!fs->f) return fail(fs, "cannot open storage file: %s", strerror(errno));
+    setvbuf(fs->f, NULL, _IONBF, 0);     /* whole blocks only (see create) */
 #define REJECT(...) do { fclose(fs->f); fs->f = NULL; return fail(fs, __VA_ARGS__); } while (0)
     if (fread(b, 1, sizeof b, fs->f) != sizeof b)
         REJECT("not an aidnav storage file (shorter than its %u-byte header)",
