@@ -281,6 +281,13 @@ static void update_psi_dot(aidnav_t *nav)
     nav->psi_dot = (w_nb[1] * sin(nav->roll) + w_nb[2] * cos(nav->roll)) / cos(nav->pitch);
 }
 
+static uint32_t attitude_flag(const aidnav_t *nav, int64_t t)
+{
+    return (!nav->have_attitude ||
+            (double)(t - nav->t_attitude) * 1e-6 > nav->cfg.attitude_timeout)
+               ? (uint32_t)AIDNAV_F_NO_ATTITUDE : 0u;
+}
+
 static int no_lock_at(const aidnav_t *nav, int64_t t)
 {
     return !nav->have_dvl || !nav->dvl_lock ||
@@ -363,6 +370,7 @@ static void step_commit(aidnav_t *nav, int64_t t)
     if (share > 1.0) share = 1.0;
     nl16 = (uint32_t)floor(share * 65535.0 + 0.5);
     if (nl16) flags |= AIDNAV_F_NO_BOTTOM_LOCK;
+    flags |= attitude_flag(nav, t);   /* at the step's own time */
 
     nav->count.steps++;
     user_encode(nav->step_user, du, dt_us, nl16, 0);
@@ -551,7 +559,7 @@ static aidnav_status_t initialise(aidnav_t *nav, const aidnav_fix_in_t *s,
         const float zero[3] = {0.0f, 0.0f, 0.0f};
         user_encode(nav->step_user, zero, 0, 0, 0);
     }
-    nav->step_flags = 0;
+    nav->step_flags = attitude_flag(nav, s->utime);
     update_psi_dot(nav);
     if (res) {
         res->used_for_init = 1;
@@ -677,19 +685,22 @@ static void fill_solution(const aidnav_t *nav, int64_t t, const double *x,
 
 static uint32_t status_flags(const aidnav_t *nav, int64_t t)
 {
-    uint32_t f = 0;
+    uint32_t f = attitude_flag(nav, t);
     if ((double)(t - nav->t_last_fix_used) * 1e-6 > nav->cfg.fix_timeout)
         f |= AIDNAV_F_NO_FIX;
-    if (!nav->have_attitude ||
-        (double)(t - nav->t_attitude) * 1e-6 > nav->cfg.attitude_timeout)
-        f |= AIDNAV_F_NO_ATTITUDE;
     return f;
 }
 
+/* Flags of the pending step: NO_ATTITUDE was decided when the step opened
+ * (step_flags), NO_FIX after its updates; the initialisation (record 0)
+ * used the first fix and compass sample and is no propagate-only step. */
 static uint32_t pending_flags(const aidnav_t *nav)
 {
-    uint32_t f = nav->step_flags | status_flags(nav, nav->t_step);
-    if (!(f & (AIDNAV_F_FIX_USED | AIDNAV_F_FIX_REJECTED | AIDNAV_F_HEADING_USED)))
+    uint32_t f = nav->step_flags;
+    if ((double)(nav->t_step - nav->t_last_fix_used) * 1e-6 > nav->cfg.fix_timeout)
+        f |= AIDNAV_F_NO_FIX;
+    if (nav->count.steps > 1 &&
+        !(f & (AIDNAV_F_FIX_USED | AIDNAV_F_FIX_REJECTED | AIDNAV_F_HEADING_USED)))
         f |= AIDNAV_F_PROPAGATE_ONLY;
     return f;
 }
@@ -793,5 +804,67 @@ aidnav_status_t aidnav_smooth(aidnav_t *nav, aidnav_solution_fn cb, void *ctx)
         fill_solution(nav, t, x, &P[0][0], flags | AIDNAV_F_SMOOTHED, &sol);
         if (cb(ctx, &sol) != 0) return AIDNAV_E_CALLBACK;
     }
+    return AIDNAV_OK;
+}
+
+aidnav_status_t aidnav_resume(aidnav_t *nav, const aidnav_config_t *cfg,
+                              const lkf_storage_t *store, uint64_t nrec, int64_t t_init,
+                              double origin_latitude, double origin_longitude)
+{
+    aidnav_status_t st;
+    if (nrec == 0 || !fin(origin_latitude) || !fin(origin_longitude) ||
+        fabs(origin_latitude) > 0.5 * PI - 1e-6 || fabs(origin_longitude) > TWO_PI)
+        return AIDNAV_E_ARG;
+    if ((st = aidnav_init(nav, cfg, store)) != AIDNAV_OK) return st;
+    nav->origin_lat = origin_latitude;
+    nav->origin_lon = origin_longitude;
+    radii(origin_latitude, &nav->RM0, &nav->RN0);
+    nav->initialised = 1;
+    nav->finished = 1;
+    nav->t_init = t_init;
+    nav->count.steps = nrec;
+    return AIDNAV_OK;
+}
+
+/* Snapshot: a 32-byte header (magic, version, size of aidnav_t, hash of the
+ * configuration) and the navigator's bytes. */
+#define SNAP_HEADER 32u
+static const char SNAP_MAGIC[8] = {'A', 'I', 'D', 'N', 'S', 'N', 'A', 'P'};
+
+size_t aidnav_snapshot_size(void) { return SNAP_HEADER + sizeof(aidnav_t); }
+
+aidnav_status_t aidnav_snapshot(const aidnav_t *nav, void *buf, size_t size)
+{
+    uint8_t *b = (uint8_t *)buf;
+    const uint32_t ver = AIDNAV_RECORD_VERSION, sz = (uint32_t)sizeof(aidnav_t);
+    uint64_t h;
+    if (!nav || !buf || size < aidnav_snapshot_size()) return AIDNAV_E_ARG;
+    h = aidnav_config_hash(&nav->cfg);
+    memset(b, 0, SNAP_HEADER);
+    memcpy(b, SNAP_MAGIC, 8);
+    memcpy(b + 8, &ver, 4);
+    memcpy(b + 12, &sz, 4);
+    memcpy(b + 16, &h, 8);
+    memcpy(b + SNAP_HEADER, nav, sizeof *nav);
+    return AIDNAV_OK;
+}
+
+aidnav_status_t aidnav_restore(aidnav_t *nav, const void *buf, size_t size,
+                               const aidnav_config_t *cfg, const lkf_storage_t *store)
+{
+    const uint8_t *b = (const uint8_t *)buf;
+    uint32_t ver, sz;
+    uint64_t h;
+    if (!nav || !buf || !cfg || !store || !store->read || !store->write ||
+        size < aidnav_snapshot_size())
+        return AIDNAV_E_ARG;
+    memcpy(&ver, b + 8, 4);
+    memcpy(&sz, b + 12, 4);
+    memcpy(&h, b + 16, 8);
+    if (memcmp(b, SNAP_MAGIC, 8) != 0 || ver != AIDNAV_RECORD_VERSION ||
+        sz != (uint32_t)sizeof(aidnav_t) || h != aidnav_config_hash(cfg))
+        return AIDNAV_E_ARG;
+    memcpy(nav, b + SNAP_HEADER, sizeof *nav);
+    nav->store = *store;   /* callbacks are pointers of the process that wrote it */
     return AIDNAV_OK;
 }

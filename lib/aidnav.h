@@ -42,7 +42,8 @@
  *     uint64   word    bits 0-39: dt_us, the step length t_k - t_{k-1} (us);
  *                      bits 40-55: the share of the step without DVL bottom
  *                      lock, in 1/65535; bits 56-63: AIDNAV_F_* flags & 0xff
- * Record 0 is the initialisation (dt_us = 0).
+ * Record 0 is the initialisation (dt_us = 0; not flagged PROPAGATE_ONLY).
+ * NO_ATTITUDE is decided at the step's own time, NO_FIX after its updates.
  */
 #ifndef AIDNAV_AIDNAV_H
 #define AIDNAV_AIDNAV_H
@@ -268,6 +269,29 @@ aidnav_status_t aidnav_smooth(aidnav_t *nav, aidnav_solution_fn cb, void *ctx);
 /* Hash of every configuration field (and the record version): storage
  * files record it, so records are never smoothed with another model. */
 uint64_t aidnav_config_hash(const aidnav_config_t *cfg);
+
+/*
+ * A navigator for records written by another process (aidnav-navd: the
+ * forward pass ran onboard): records 0..nrec-1 in `store`, written with
+ * `cfg`, starting at t_init (us) with the given origin (rad).  Only
+ * aidnav_smooth (and aidnav_to_latlon) may be called on it.
+ */
+aidnav_status_t aidnav_resume(aidnav_t *nav, const aidnav_config_t *cfg,
+                              const lkf_storage_t *store, uint64_t nrec, int64_t t_init,
+                              double origin_latitude, double origin_longitude);
+
+/*
+ * Checkpoints.  aidnav_snapshot writes aidnav_snapshot_size() bytes (a
+ * header with magic, version, sizeof(aidnav_t) and the configuration hash,
+ * then the navigator); aidnav_restore brings a navigator back from them in
+ * a later process, pointed at `store` (the records written so far), and
+ * refuses (AIDNAV_E_ARG, nav untouched) a snapshot of another build, version
+ * or configuration.  Snapshots are native-endian and for the same build.
+ */
+size_t aidnav_snapshot_size(void);
+aidnav_status_t aidnav_snapshot(const aidnav_t *nav, void *buf, size_t size);
+aidnav_status_t aidnav_restore(aidnav_t *nav, const void *buf, size_t size,
+                               const aidnav_config_t *cfg, const lkf_storage_t *store);
 
 /* Local metres <-> latitude/longitude about the navigator's origin. */
 void aidnav_to_latlon(const aidnav_t *nav, double north, double east,

@@ -196,6 +196,74 @@ static void results_do_not_depend_on_how_often_outputs_are_requested(void **st)
     compare_output_rates(1, 1e-6, 1e-6, 1e-6);
 }
 
+/* Checkpoints and records from another process: a navigator restored from
+ * a snapshot taken mid-mission, fed the rest of the samples, and a
+ * navigator resumed on the finished forward records give the smoothed
+ * solutions of the uninterrupted run, bit for bit. */
+static uint8_t SNAP[sizeof(aidnav_t) + 64];
+static uint8_t BUF2[(size_t)AIDNAV_RECORD_SIZE * MAXREC];
+static uint64_t snap_records;
+static int snap_taken;
+static void take_snapshot(void *ctx, const aidnav_t *nav, const tm_event_t *ev)
+{
+    aidnav_mem_t *m = (aidnav_mem_t *)ctx;
+    if (snap_taken || ev->t < 300.0 || ev->kind != 2) return;
+    assert_int_equal(aidnav_snapshot(nav, SNAP, sizeof SNAP), AIDNAV_OK);
+    memcpy(BUF2, BUF, (size_t)m->count * AIDNAV_RECORD_SIZE);   /* the records so far */
+    snap_records = m->count;
+    snap_taken = 1;
+}
+
+static void a_restored_or_resumed_navigator_smooths_like_the_uninterrupted_run(void **st)
+{
+    static aidnav_t nav2;
+    static aidnav_solution_t ref[MAXREC];
+    tm_config_t tc; aidnav_config_t cfg, other; aidnav_mem_t m, m2; lkf_storage_t s, s2;
+    long nref, k, refused;
+    (void)st;
+    tm_config_default(&tc); aidnav_config_default(&cfg);
+    tc.duration = 600;
+    /* uninterrupted, with a snapshot at t = 300 s */
+    aidnav_mem_init(&m, BUF, sizeof BUF); s = aidnav_mem_storage(&m);
+    snap_taken = 0;
+    aidnav_init(&NAV, &cfg, &s);
+    assert_int_equal(tm_run(&tc, &NAV, take_snapshot, &m), 0);
+    assert_true(snap_taken);
+    assert_int_equal(aidnav_finish(&NAV), AIDNAV_OK);
+    NS = 0;
+    assert_int_equal(aidnav_smooth(&NAV, collect, NULL), AIDNAV_OK);
+    nref = NS;
+    memcpy(ref, SMOO, (size_t)nref * sizeof ref[0]);
+    /* restored from the snapshot, on the records written up to it */
+    aidnav_mem_init(&m2, BUF2, sizeof BUF2); s2 = aidnav_mem_storage(&m2);
+    m2.count = snap_records; m2.record_size = AIDNAV_RECORD_SIZE;
+    other = cfg; other.gate_probability = 0.99;
+    assert_int_equal(aidnav_restore(&nav2, SNAP, sizeof SNAP, &other, &s2), AIDNAV_E_ARG);
+    assert_int_equal(aidnav_restore(&nav2, SNAP, 8, &cfg, &s2), AIDNAV_E_ARG);
+    assert_int_equal(aidnav_restore(&nav2, SNAP, sizeof SNAP, &cfg, &s2), AIDNAV_OK);
+    /* the samples up to the snapshot are refused as already seen (time) */
+    refused = tm_run(&tc, &nav2, NULL, NULL);
+    assert_true(refused > 0);
+    assert_int_equal(aidnav_finish(&nav2), AIDNAV_OK);
+    assert_int_equal(aidnav_record_count(&nav2), (uint64_t)nref);
+    NS = 0;
+    assert_int_equal(aidnav_smooth(&nav2, collect, NULL), AIDNAV_OK);
+    assert_int_equal(NS, nref);
+    for (k = 0; k < nref; k++) assert_memory_equal(&SMOO[k], &ref[k], sizeof ref[k]);
+    /* resumed on the forward records of the restored run (BUF2 now holds
+     * its smoothed records: run the forward pass once more to get them) */
+    aidnav_mem_init(&m, BUF, sizeof BUF); s = aidnav_mem_storage(&m);
+    aidnav_init(&NAV, &cfg, &s);
+    assert_int_equal(tm_run(&tc, &NAV, NULL, NULL), 0);
+    assert_int_equal(aidnav_finish(&NAV), AIDNAV_OK);
+    assert_int_equal(aidnav_resume(&nav2, &cfg, &s, aidnav_record_count(&NAV), NAV.t_init,
+                                   NAV.origin_lat, NAV.origin_lon), AIDNAV_OK);
+    NS = 0;
+    assert_int_equal(aidnav_smooth(&nav2, collect, NULL), AIDNAV_OK);
+    assert_int_equal(NS, nref);
+    for (k = 0; k < nref; k++) assert_memory_equal(&SMOO[k], &ref[k], sizeof ref[k]);
+}
+
 static void bad_samples_return_a_status_and_leave_the_state_byte_identical(void **st)
 {
     static aidnav_t before;
@@ -318,6 +386,7 @@ int main(void)
         cmocka_unit_test(gross_outlier_is_rejected_and_counted),
         cmocka_unit_test(filter_recovers_after_a_run_of_rejections),
         cmocka_unit_test(results_do_not_depend_on_how_often_outputs_are_requested),
+        cmocka_unit_test(a_restored_or_resumed_navigator_smooths_like_the_uninterrupted_run),
         cmocka_unit_test(bad_samples_return_a_status_and_leave_the_state_byte_identical),
         cmocka_unit_test(storage_failure_returns_a_status_and_leaves_the_state_byte_identical),
         cmocka_unit_test(foreign_truncated_or_other_config_storage_files_are_rejected),

@@ -363,15 +363,10 @@ static int fail(run_t *r, smooth_merge_t *m, int keep, const char *msg)
  *
  * A separate path (issue 5): aidnav-navd ran the forward pass onboard and
  * persisted its records (tools/navd_records.h); here only the RTS pass and
- * the outputs run.  The core has no function that restores a navigator from
- * persisted records, so this uses the public lkf.h / nav7.h API: lkf_smooth
- * with a transition callback that decodes the record user bytes as
- * lib/aidnav.h documents them and calls nav7_transition with the same
- * arguments the core's own callback computes (bit-identical matrices), and
- * builds the solutions from x and P as aidnav_smooth() does.  Latitude and
- * longitude go through aidnav_to_latlon of a navigator initialised by one
- * synthetic fix at the persisted origin (use_origin = 1), i.e. the core's
- * own radii.  The store is copied next to the output first, so DIR keeps
+ * the outputs run: aidnav_resume gives a navigator over the persisted
+ * records (origin, t_init, count from the metadata), and aidnav_smooth runs
+ * the RTS pass and delivers the solutions to the same on_smoothed as the
+ * normal path.  The store is copied next to the output first, so DIR keeps
  * its forward-pass records. */
 #include <stddef.h>
 #include "navd_records.h"
@@ -381,56 +376,6 @@ typedef char side_layout_matches_navd[(sizeof(side_rec_t) == sizeof(navd_side_t)
                                        offsetof(side_rec_t, dr) == offsetof(navd_side_t, dr) &&
                                        offsetof(side_rec_t, rate) == offsetof(navd_side_t, rate))
                                       ? 1 : -1];
-
-typedef struct {
-    nav7_const_t mc;
-    nav7_cache_t cache;
-} rec_model_t;
-
-/* User bytes of a record (lib/aidnav.h): float du[3] | u64 dt_us:40, nolock:16, flags:8. */
-static void rec_user(const uint8_t *ub, double du[3], int64_t *dt_us, uint32_t *nl16,
-                     uint32_t *flags)
-{
-    float f[3];
-    uint64_t w;
-    memcpy(f, ub, sizeof f);
-    memcpy(&w, ub + 12, 8);
-    for (int i = 0; i < 3; i++) du[i] = (double)f[i];
-    *dt_us = (int64_t)(w & (((uint64_t)1 << 40) - 1));
-    *nl16 = (uint32_t)((w >> 40) & 0xffffu);
-    *flags = (uint32_t)(w >> 56);
-}
-
-static int rec_transition(void *ctx, const uint8_t *user, lkf_sparse_t *F, double *Q, double *u)
-{
-    rec_model_t *m = ctx;
-    double du[3], dt;
-    int64_t dt_us;
-    uint32_t nl, flags;
-    rec_user(user, du, &dt_us, &nl, &flags);
-    dt = (double)dt_us * 1e-6;
-    nav7_transition(&m->mc, &m->cache, dt, du, dt * ((double)nl / 65535.0), F, Q, u);
-    return 0;
-}
-
-static double rec_wrap_2pi(double a)   /* as the core's wrap_2pi */
-{
-    a = fmod(a, 2.0 * M_PI);
-    if (a < 0.0) a += 2.0 * M_PI;
-    if (a >= 2.0 * M_PI) a -= 2.0 * M_PI;
-    return a;
-}
-
-static int rec_no_store(void *ctx, uint64_t k, const uint8_t *rec, size_t size)
-{
-    (void)ctx; (void)k; (void)rec; (void)size;
-    return -1;
-}
-static int rec_no_load(void *ctx, uint64_t k, uint8_t *rec, size_t size)
-{
-    (void)ctx; (void)k; (void)rec; (void)size;
-    return -1;
-}
 
 static int rec_copy(const char *from, const char *to, char *err, size_t n)
 {
@@ -446,7 +391,6 @@ static int rec_copy(const char *from, const char *to, char *err, size_t n)
     return ok ? 0 : -1;
 }
 
-static lkf_rts_t REC_WS;
 
 static int smooth_records(run_t *r, const char *dir, int quiet)
 {
@@ -515,46 +459,17 @@ static int smooth_records(run_t *r, const char *dir, int quiet)
     }
     lkf_storage_t store = aidnav_file_storage(&r->fs);
 
-    /* the origin, through the core: one synthetic fix at the origin */
-    {
-        aidnav_config_t oc = r->cfg.nav;
-        lkf_storage_t none = {NULL, rec_no_store, rec_no_load};
-        aidnav_attitude_in_t att;
-        aidnav_heading_in_t hd;
-        aidnav_fix_in_t fx;
-        memset(&att, 0, sizeof att);
-        memset(&hd, 0, sizeof hd);
-        memset(&fx, 0, sizeof fx);
-        oc.use_origin = 1;
-        oc.origin_latitude = meta.origin_lat;
-        oc.origin_longitude = meta.origin_lon;
-        att.utime = hd.utime = fx.utime = meta.t_init;
-        fx.latitude = meta.origin_lat;
-        fx.longitude = meta.origin_lon;
-        if (aidnav_init(&r->nav, &oc, &none) != AIDNAV_OK ||
-            aidnav_attitude(&r->nav, &att) != AIDNAV_OK ||
-            aidnav_heading(&r->nav, &hd) != AIDNAV_OK || aidnav_fix(&r->nav, &fx, NULL) != AIDNAV_OK) {
-            snprintf(msg, sizeof msg, "%s: byte 88: origin %.9f, %.9f deg refused by the navigator",
-                     src, meta.origin_lat / DEG, meta.origin_lon / DEG);
-            r->side_path[0] = 0;
-            return fail(r, NULL, 0, msg);
-        }
-    }
-
-    rec_model_t model;
-    nav7_const_init(&model.mc, &r->cfg.nav.model);
-    nav7_cache_init(&model.cache);
-    r->nrec = count;
-    r->progress = !quiet && isatty(2);
-    double t1 = now_s();
-    if (lkf_smooth(&REC_WS, &store, NAV7_N, AIDNAV_USER_BYTES, count, rec_transition, &model) !=
-        LKF_OK) {
-        snprintf(msg, sizeof msg, "smoothing the records of %s failed (%s)", dir,
-                 aidnav_file_error(&r->fs));
+    /* the navigator of the records: the core's aidnav_resume (origin,
+     * t_init, count), then its own RTS pass and delivery (aidnav_smooth) */
+    if (aidnav_resume(&r->nav, &r->cfg.nav, &store, count, meta.t_init, meta.origin_lat,
+                      meta.origin_lon) != AIDNAV_OK) {
+        snprintf(msg, sizeof msg, "%s: byte 88: origin %.9f, %.9f deg refused by the navigator",
+                 src, meta.origin_lat / DEG, meta.origin_lon / DEG);
         r->side_path[0] = 0;
         return fail(r, NULL, 0, msg);
     }
-    double t_rts = now_s() - t1;
+    r->nrec = count;
+    r->progress = !quiet && isatty(2);
 
     snprintf(r->out_tmp, sizeof r->out_tmp, "%s.partial", r->out);
     r->log = lcm_eventlog_create(r->out_tmp, "w");
@@ -566,45 +481,19 @@ static int smooth_records(run_t *r, const char *dir, int quiet)
     }
     r->side_path[0] = 0;           /* from here on r->side is DIR's: never unlink it */
     if (smooth_export_open(&r->x, &r->cfg) != 0) return fail(r, NULL, 0, r->x.err);
-    r->origin_lat = meta.origin_lat;
-    r->origin_lon = meta.origin_lon;
     aidnav_to_latlon(&r->nav, 0.0, 0.0, &r->origin_lat, &r->origin_lon);
     r->grid_us = r->cfg.rate_hz > 0.0 ? (int64_t)llround(1e6 / r->cfg.rate_hz) : 0;
     r->t_start = now_s();
-    int64_t t = meta.t_init;
-    for (uint64_t k = 0; k < count; k++) {
-        double x[NAV7_N], P[NAV7_N * NAV7_N], du[3];
-        uint8_t ub[AIDNAV_USER_BYTES];
-        int64_t dt_us;
-        uint32_t nl, flags;
-        if (lkf_load(&store, NAV7_N, AIDNAV_USER_BYTES, k, x, P, ub) != LKF_OK) {
-            snprintf(msg, sizeof msg, "%s: record %" PRIu64 ": cannot read (%s)", r->store_path, k,
-                     aidnav_file_error(&r->fs));
-            return fail(r, NULL, 0, msg);
-        }
-        rec_user(ub, du, &dt_us, &nl, &flags);
-        t += dt_us;
-        aidnav_solution_t s;
-        memset(&s, 0, sizeof s);
-#define PP(i, j) P[(i) * NAV7_N + (j)]
-        s.utime = t;
-        s.north = x[NAV7_PN];
-        s.east = x[NAV7_PE];
-        aidnav_to_latlon(&r->nav, s.north, s.east, &s.latitude, &s.longitude);
-        s.heading = rec_wrap_2pi(x[NAV7_PSI]);
-        s.sigma_north = sqrt(PP(NAV7_PN, NAV7_PN));
-        s.sigma_east = sqrt(PP(NAV7_PE, NAV7_PE));
-        s.cov_north_east = PP(NAV7_PN, NAV7_PE);
-        s.sigma_heading = sqrt(PP(NAV7_PSI, NAV7_PSI));
-        s.compass_error = x[NAV7_CPSI];
-        s.gyro_error = x[NAV7_BG];
-        s.fix_error_north = x[NAV7_CN];
-        s.fix_error_east = x[NAV7_CE];
-        s.sigma_compass_error = sqrt(PP(NAV7_CPSI, NAV7_CPSI));
-        s.flags = flags | AIDNAV_F_SMOOTHED;
-#undef PP
-        if (on_smoothed(r, &s) != 0) return fail(r, NULL, 0, r->err);
+    double t1 = now_s();
+    aidnav_status_t smst = aidnav_smooth(&r->nav, on_smoothed, r);
+    if (smst == AIDNAV_E_CALLBACK) return fail(r, NULL, 0, r->err);
+    if (smst != AIDNAV_OK) {
+        snprintf(msg, sizeof msg, "smoothing the records of %s failed (%s: %s)", dir,
+                 aidnav_status_str(smst), aidnav_file_error(&r->fs));
+        return fail(r, NULL, 0, msg);
     }
+    double t_rts = now_s() - t1;
+    int64_t t = r->have_prev ? r->prev.utime : meta.t_init;   /* the last epoch */
     if (r->progress) fprintf(stderr, "\r%70s\r", "");
     aidnav_file_close(&r->fs);
     unlink(r->store_path);

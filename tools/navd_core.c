@@ -383,6 +383,10 @@ static void write_pending(navd_t *d)
     }
 }
 
+/* The navigator's snapshot (aidnav_snapshot_size() bytes: a header and the
+ * aidnav_t), written and read through this buffer. */
+static uint8_t SNAPBUF[sizeof(aidnav_t) + 256];
+
 int navd_checkpoint(navd_t *d)
 {
     char p[1000], tmp[1100];
@@ -413,8 +417,14 @@ int navd_checkpoint(navd_t *d)
     h.version = CKPT_VERSION;
     h.layout = layout_hash();
     h.config_hash = aidnav_config_hash(&d->cfg);
-    h.body_len = sizeof d->nav + sizeof cs + (uint64_t)d->ring_n * sizeof(navd_sample_t);
-    uint64_t hh = fnv(14695981039346656037ull, &d->nav, sizeof d->nav);
+    /* the navigator through the core's own checkpoint (aidnav_snapshot) */
+    const size_t snap_n = aidnav_snapshot_size();
+    if (snap_n > sizeof SNAPBUF || aidnav_snapshot(&d->nav, SNAPBUF, sizeof SNAPBUF) != AIDNAV_OK) {
+        fprintf(stderr, "aidnav-navd: cannot snapshot the navigator (%zu bytes)\n", snap_n);
+        return -1;
+    }
+    h.body_len = snap_n + sizeof cs + (uint64_t)d->ring_n * sizeof(navd_sample_t);
+    uint64_t hh = fnv(14695981039346656037ull, SNAPBUF, snap_n);
     hh = fnv(hh, &cs, sizeof cs);
     for (uint32_t i = 0; i < d->ring_n; i++) hh = fnv(hh, ring_at(d, i), sizeof(navd_sample_t));
     h.body_hash = hh;
@@ -424,7 +434,7 @@ int navd_checkpoint(navd_t *d)
     FILE *f = fopen(tmp, "wb");
     int ok = f != NULL;
     if (ok) {
-        ok = fwrite(&h, sizeof h, 1, f) == 1 && fwrite(&d->nav, sizeof d->nav, 1, f) == 1 &&
+        ok = fwrite(&h, sizeof h, 1, f) == 1 && fwrite(SNAPBUF, snap_n, 1, f) == 1 &&
              fwrite(&cs, sizeof cs, 1, f) == 1;
         for (uint32_t i = 0; ok && i < d->ring_n; i++)
             ok = fwrite(ring_at(d, i), sizeof(navd_sample_t), 1, f) == 1;
@@ -454,8 +464,11 @@ static int ckpt_load(navd_t *d)
     }
     ckpt_head_t h;
     ckpt_state_t cs;
+    const size_t snap_n = aidnav_snapshot_size();
     int r = -1;
-    if (fread(&h, sizeof h, 1, f) != 1 || memcmp(h.magic, CKPT_MAGIC, 8) != 0)
+    if (snap_n > sizeof SNAPBUF)
+        snprintf(d->err, sizeof d->err, "%s: navigator snapshot larger than its buffer", p);
+    else if (fread(&h, sizeof h, 1, f) != 1 || memcmp(h.magic, CKPT_MAGIC, 8) != 0)
         snprintf(d->err, sizeof d->err, "%s: byte 0: not an aidnav-navd checkpoint", p);
     else if (h.version != CKPT_VERSION || h.layout != layout_hash())
         snprintf(d->err, sizeof d->err, "%s: byte 8: checkpoint of another aidnav-navd build "
@@ -465,9 +478,9 @@ static int ckpt_load(navd_t *d)
         snprintf(d->err, sizeof d->err, "%s: byte 24: checkpoint written with another "
                  "navigator configuration (hash %016" PRIx64 ", now %016" PRIx64 ")", p,
                  h.config_hash, aidnav_config_hash(&d->cfg));
-    else if (fread(&d->nav, sizeof d->nav, 1, f) != 1 || fread(&cs, sizeof cs, 1, f) != 1 ||
+    else if (fread(SNAPBUF, snap_n, 1, f) != 1 || fread(&cs, sizeof cs, 1, f) != 1 ||
              cs.ring_n > NAVD_RING_CAP ||
-             h.body_len != sizeof d->nav + sizeof cs + (uint64_t)cs.ring_n * sizeof(navd_sample_t))
+             h.body_len != snap_n + sizeof cs + (uint64_t)cs.ring_n * sizeof(navd_sample_t))
         snprintf(d->err, sizeof d->err, "%s: byte %zu: truncated or corrupt checkpoint", p,
                  sizeof h);
     else {
@@ -475,12 +488,16 @@ static int ckpt_load(navd_t *d)
         d->ring_head = 0;
         for (i = 0; i < cs.ring_n; i++)
             if (fread(&d->ring[i], sizeof d->ring[i], 1, f) != 1) break;
-        uint64_t hh = fnv(14695981039346656037ull, &d->nav, sizeof d->nav);
+        uint64_t hh = fnv(14695981039346656037ull, SNAPBUF, snap_n);
         hh = fnv(hh, &cs, sizeof cs);
         for (uint32_t j = 0; j < i; j++) hh = fnv(hh, &d->ring[j], sizeof d->ring[j]);
+        const lkf_storage_t store = wrapper(d);
         if (i != cs.ring_n || hh != h.body_hash)
             snprintf(d->err, sizeof d->err, "%s: byte %zu: checkpoint corrupt (hash mismatch "
-                     "or truncated ring)", p, sizeof h + sizeof d->nav + sizeof cs);
+                     "or truncated ring)", p, sizeof h + snap_n + sizeof cs);
+        else if (aidnav_restore(&d->nav, SNAPBUF, snap_n, &d->cfg, &store) != AIDNAV_OK)
+            snprintf(d->err, sizeof d->err, "%s: byte %zu: the core refuses the navigator "
+                     "snapshot (another build or configuration)", p, sizeof h);
         else
             r = 1;
     }
@@ -501,10 +518,6 @@ static int ckpt_load(navd_t *d)
     d->last_fix_used_utime = cs.last_fix_used_utime;
     d->count = cs.count;
     d->pending = cs.pending;
-    /* The one field of aidnav_t set by hand: the storage callbacks are
-     * function pointers of the process that wrote the checkpoint.  The core
-     * has no restore function yet (see docs/NAVD.md). */
-    d->nav.store = wrapper(d);
     return 1;
 }
 

@@ -21,11 +21,8 @@ cores (tests/oracle/test_oracle.cpp, 12 450 steps) shows the same orders
 (2.4e-7 m, 5e-8 relative).  The tolerances are >= 45x (position), >= 900x
 (heading) and >= 500x (sigmas) above the measured differences.
 
-Flags: equal at every epoch but the first (the initialising fix's step):
-the C core sets AIDNAV_F_PROPAGATE_ONLY on every step without an applied or
-rejected measurement, the initialisation step included; the oracle only on
-steps it opens by the max_step rule (MODEL.md §1).  Checked as exactly that
-one bit at that one epoch.
+Flags: equal at every epoch, the initialisation step included (it is no
+propagate-only step, lib/aidnav.h).
 """
 import json
 import math
@@ -145,13 +142,13 @@ def test_c_core_and_oracle_agree_per_epoch(missions, case, channel):
 
 
 @pytest.mark.parametrize("channel", ["NAV_FILTERED", "NAV_SMOOTHED"])
-def test_flags_agree_but_the_documented_initialisation_bit(missions, channel):
+def test_flags_agree_at_every_epoch(missions, channel):
     for case in ("plain", "hard"):
         c, o, _, _ = missions[case]
         a, b = c[channel]["flags"], o[channel]["flags"]
         diff = np.flatnonzero(a != b)
-        assert list(diff) == [0], f"{case}: flags differ at epochs {diff[:10]}"
-        assert a[0] ^ b[0] == F_PROPAGATE_ONLY and a[0] & F_PROPAGATE_ONLY
+        assert list(diff) == [], f"{case}: flags differ at epochs {diff[:10]}"
+        assert not a[0] & F_PROPAGATE_ONLY      # the initialisation is no propagate-only step
         want = F_SMOOTHED if channel == "NAV_SMOOTHED" else 0
         assert np.all(b & F_SMOOTHED == want)
 
