@@ -1,6 +1,6 @@
 # aidnav-smooth: post-mission smoothing of recorded LCM logs (issue 3).
 # tools/lcmlog.[ch] (streaming resynchronising log reader), tools/smooth_*.c,
-# tools/aidnav_smooth.c; tests in tests/python/test_smooth*.py and
+# tools/aidnav_smooth.c; tests in tests/python/test_smooth.py and
 # tests/c/test_lcmlog.c; fixtures in fixtures/mission-small/.
 
 SMOOTH_DIR     := $(BUILD)/smooth
@@ -53,7 +53,7 @@ test-smooth: $(BUILD)/bin/aidnav-smooth $(BUILD)/tests/aidnav-lcmdump $(BUILD)/b
 	PYTHONPATH="$(CURDIR)/$(LCMGEN_PY):$(CURDIR)/tools:$(CURDIR)/tests/python" \
 	AIDNAV_BIN="$(CURDIR)/$(BUILD)/bin" AIDNAV_LCMDUMP="$(CURDIR)/$(BUILD)/tests/aidnav-lcmdump" \
 	AIDNAV_LCM_BIN="$$($(PY) -c 'import lcm; print(lcm.LCM_BIN_DIR)' 2>/dev/null)" \
-	$(PY) -m pytest -q tests/python/test_smooth*.py --junitxml=$(RESULTS)/test-smooth.xml
+	$(PY) -m pytest -q tests/python/test_smooth.py --junitxml=$(RESULTS)/test-smooth.xml
 
 TEST_SUITES += test-lcmlog test-smooth
 
