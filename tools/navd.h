@@ -21,6 +21,7 @@
 #include "aidnav_store_file.h"
 #include "navd_records.h"
 #include "smooth_decode.h"         /* SK_* kinds, in the merge's tie order */
+#include "smooth.h"                /* smooth_sample_u: one sample of any kind */
 
 /* Input ring capacity (samples, compile time): 120 s of the nominal 67 Hz
  * input; it must hold lag x input rate.  When it is full the oldest sample
@@ -50,13 +51,7 @@ typedef struct {
     uint64_t seq;                  /* arrival order (ties) */
     int64_t wall_us;               /* CLOCK_MONOTONIC us at reception */
     uint8_t kind;                  /* SK_* */
-    union {
-        aidnav_attitude_in_t att;
-        aidnav_depth_in_t depth;
-        aidnav_dvl_in_t dvl;
-        aidnav_heading_in_t heading;
-        aidnav_fix_in_t fix;
-    } u;
+    smooth_sample_u u;
 } navd_sample_t;
 
 typedef struct {

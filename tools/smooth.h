@@ -39,19 +39,22 @@ uint64_t smooth_config_hash(const smooth_config_t *c);
 
 extern const char *const smooth_kind_channel[SK_N];
 
+/* One sample of any input type, as the core takes it (kind: SK_*). */
+typedef union {
+    aidnav_attitude_in_t att;
+    aidnav_depth_in_t depth;
+    aidnav_dvl_in_t dvl;
+    aidnav_heading_in_t heading;
+    aidnav_fix_in_t fix;
+} smooth_sample_u;
+
 typedef struct {
     int64_t utime;                 /* us, time of validity incl. the log's offset */
     uint64_t seq;                  /* arrival order (ties) */
     uint64_t offset;               /* byte offset of the event in its log */
     uint16_t log;                  /* index of the log */
     uint8_t kind;                  /* SK_* */
-    union {
-        aidnav_attitude_in_t att;
-        aidnav_depth_in_t depth;
-        aidnav_dvl_in_t dvl;
-        aidnav_heading_in_t heading;
-        aidnav_fix_in_t fix;
-    } u;
+    smooth_sample_u u;
 } smooth_sample_t;
 
 #define SMOOTH_HEAP_CAP 131072u    /* samples held for reordering (about 11 MB) */
