@@ -25,6 +25,12 @@
  * the call (tested).  A fix rejected by the innovation gate is not a failure:
  * it returns AIDNAV_OK and reports its NIS in aidnav_fix_result_t.
  *
+ * DVL without bottom lock (a sample with bottom_lock = 0, or no DVL sample
+ * for dvl_timeout): the dead reckoning holds the last bottom-locked body
+ * velocity (zero before any), the position error grows by the extra random
+ * walk model.nolock_q (m^2/s per axis) for the time without lock, and the
+ * step is flagged AIDNAV_F_NO_BOTTOM_LOCK (docs/MODEL.md §2, §5).
+ *
  * Units: SI, angles in radians, latitude/longitude in radians, time as int64
  * microseconds (utime, the time of validity of the sample).  Frames: NED
  * navigation frame, body x forward, y starboard, z down.  Positions are
