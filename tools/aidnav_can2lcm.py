@@ -115,16 +115,9 @@ def run_files(conv, paths, stats):
 
 
 def run_bus(conv, args, stats):
-    import can
-    kw = {}
-    if args.bitrate:
-        kw["bitrate"] = args.bitrate
-    if args.interface == "virtual":
-        kw["preserve_timestamps"] = True
-    if args.interface == "udp_multicast":
-        kw["hop_limit"] = args.hop_limit
     try:
-        bus = can.Bus(interface=args.interface, channel=args.channel, **kw)
+        bus = aidnav_canio.open_bus(args.interface, args.channel, args.bitrate, args.hop_limit,
+                                    receive=True)
     except Exception as e:
         print(f"{PROG}: cannot open bus {args.interface}:{args.channel}: {e}", file=sys.stderr)
         return 3

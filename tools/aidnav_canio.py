@@ -207,3 +207,18 @@ def open_writer(path):
     if os.path.splitext(str(path))[1].lower() == ".asc":
         return PaddedASCWriter(str(path))
     return can.Logger(str(path))
+
+
+def open_bus(interface, channel, bitrate=None, hop_limit=None, receive=False):
+    """A live python-can bus, as both CAN tools open it: `bitrate` when given,
+    `hop_limit` on udp_multicast (0 keeps it on the host), and, for a
+    receiver on the virtual bus, the sender's timestamps kept.  Raises what
+    can.Bus raises; the caller reports it in one line."""
+    kw = {}
+    if bitrate:
+        kw["bitrate"] = bitrate
+    if receive and interface == "virtual":
+        kw["preserve_timestamps"] = True
+    if interface == "udp_multicast":
+        kw["hop_limit"] = hop_limit
+    return can.Bus(interface=interface, channel=channel, **kw)

@@ -141,13 +141,8 @@ def main(argv=None):
         write_dump(frames, args.output)
         worst = None
     else:
-        kw = {}
-        if args.bitrate:
-            kw["bitrate"] = args.bitrate
-        if args.interface == "udp_multicast":
-            kw["hop_limit"] = args.hop_limit
         try:
-            bus = can.Bus(interface=args.interface, channel=args.channel, **kw)
+            bus = aidnav_canio.open_bus(args.interface, args.channel, args.bitrate, args.hop_limit)
         except Exception as e:
             print(f"{PROG}: cannot open bus {args.interface}:{args.channel}: {e}", file=sys.stderr)
             return 3
