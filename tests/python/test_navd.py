@@ -144,7 +144,10 @@ def test_hil_replay_with_the_real_lcm_logplayer_and_logger(mission, tmp_path):
         print(msg, file=sys.stderr)
         rec, summ, _ = run_memq(mission["merged"], tmp_path, "--records", rd)
     else:
-        rec, summ, _ = run_netns(mission["merged"], tmp_path, "--records", rd, speed=8)
+        # 4x, the minimum: at 8x the real lcm-logger (default
+        # subscription queue) dropped 4 of 16 080 messages once in a full
+        # `make test` run, failing the count check through no fault of navd.
+        rec, summ, _ = run_netns(mission["merged"], tmp_path, "--records", rd, speed=4)
     check_against_smooth(mission, rec, summ, rd, tmp_path)
 
 
