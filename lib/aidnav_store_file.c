@@ -62,10 +62,14 @@ static int records_per_block(const aidnav_file_t *fs)
 
 static void reset(aidnav_file_t *fs, const char *path)
 {
+    int i;
     memset(fs, 0, offsetof(aidnav_file_t, blk));
-    fs->blk_first = 0;
-    fs->blk_n = 0;
-    fs->blk_dirty = 0;
+    for (i = 0; i < 2; i++) {
+        fs->blk[i].first = 0;
+        fs->blk[i].n = 0;
+        fs->blk[i].dirty = 0;
+        fs->blk[i].used = 0;
+    }
     fs->err[0] = '\0';
     snprintf(fs->path, sizeof fs->path, "%s", path ? path : "(null)");
 }
@@ -152,99 +156,102 @@ int aidnav_file_open(aidnav_file_t *fs, const char *path,
     return 0;
 }
 
-/* Write back the block buffer if it holds changes. */
-static int flush_block(aidnav_file_t *fs)
+/* Write back block b if it holds changes. */
+static int flush_block(aidnav_file_t *fs, aidnav_file_block_t *b)
 {
     const size_t rs = fs->hdr.record_size;
-    if (!fs->blk_dirty || fs->blk_n == 0) return 0;
-    if (fseek(fs->f, (long)(AIDNAV_FILE_HEADER_SIZE + fs->blk_first * rs), SEEK_SET) != 0 ||
-        fwrite(fs->blk, rs, fs->blk_n, fs->f) != fs->blk_n)
+    if (!b->dirty || b->n == 0) return 0;
+    if (fseek(fs->f, (long)(AIDNAV_FILE_HEADER_SIZE + b->first * rs), SEEK_SET) != 0 ||
+        fwrite(b->buf, rs, b->n, fs->f) != b->n)
         return fail(fs, "write failed at record %llu: %s",
-                    (unsigned long long)fs->blk_first, strerror(errno));
-    fs->blk_dirty = 0;
+                    (unsigned long long)b->first, strerror(errno));
+    b->dirty = 0;
     return 0;
 }
 
-/* Make the block buffer hold record k: blocks are aligned to multiples of
- * records_per_block, so a reverse scan reads each block once. */
-static int load_block(aidnav_file_t *fs, uint64_t k)
+/* The block buffer holding record k, loading its block into the buffer
+ * used longer ago when neither holds it.  Blocks are aligned to multiples
+ * of records_per_block, so a reverse scan reads each block once. */
+static aidnav_file_block_t *load_block(aidnav_file_t *fs, uint64_t k)
 {
     const size_t rs = fs->hdr.record_size;
     const uint64_t per = (uint64_t)records_per_block(fs);
     const uint64_t first = k / per * per;
+    aidnav_file_block_t *b;
     uint64_t n;
-    if (fs->blk_n && first == fs->blk_first) return 0;
-    if (flush_block(fs) != 0) return -1;
+    if (fs->blk[0].n && fs->blk[0].first == first) return &fs->blk[0];
+    if (fs->blk[1].n && fs->blk[1].first == first) return &fs->blk[1];
+    b = fs->blk[0].used <= fs->blk[1].used ? &fs->blk[0] : &fs->blk[1];
+    if (flush_block(fs, b) != 0) return NULL;
     n = fs->count > first ? fs->count - first : 0;
     if (n > per) n = per;
-    fs->blk_first = first;
-    fs->blk_n = 0;
+    b->first = first;
+    b->n = 0;
     if (n) {
         if (fseek(fs->f, (long)(AIDNAV_FILE_HEADER_SIZE + first * rs), SEEK_SET) != 0 ||
-            fread(fs->blk, rs, (size_t)n, fs->f) != n)
-            return fail(fs, "read failed at record %llu (file truncated?)",
-                        (unsigned long long)first);
+            fread(b->buf, rs, (size_t)n, fs->f) != n) {
+            fail(fs, "read failed at record %llu (file truncated?)", (unsigned long long)first);
+            return NULL;
+        }
     }
-    fs->blk_n = (uint32_t)n;
-    return 0;
+    /* an empty block (appending its first record) holds n = 0 records
+     * but is in use: mark it with first and let map set n */
+    b->n = (uint32_t)n;
+    return b;
 }
 
-static int file_write_slow(aidnav_file_t *fs, uint64_t k, const uint8_t *rec, size_t size);
-
-/* Offset of record k in the loaded block when it lies there (the fast path
- * of every read and write), else -1.  (off + 1) * size <= BLOCK is
- * off < records_per_block without the division. */
-static inline long in_block(const aidnav_file_t *fs, uint64_t k, size_t size)
+/* Record k in place (lkf.h, storage rule 5).  The fast path: k in the
+ * block used last. */
+static uint8_t *file_map(void *ctx, uint64_t k, size_t size, int mode)
 {
-    const uint64_t off = k - fs->blk_first;   /* huge when k < blk_first */
-    if (fs->blk_n == 0 || off >= AIDNAV_FILE_BLOCK || (off + 1) * size > AIDNAV_FILE_BLOCK)
-        return -1;
-    return (long)off;
+    aidnav_file_t *fs = (aidnav_file_t *)ctx;
+    aidnav_file_block_t *b;
+    uint64_t off;
+    if (!fs->f || size != fs->hdr.record_size) {
+        fail(fs, "bad record size %zu", size);
+        return NULL;
+    }
+    if (mode == LKF_MAP_WRITE ? k > fs->count : k >= fs->count) {
+        if (mode == LKF_MAP_WRITE)
+            fail(fs, "record %llu written out of order", (unsigned long long)k);
+        else
+            fail(fs, "record %llu beyond the %llu records", (unsigned long long)k,
+                 (unsigned long long)fs->count);
+        return NULL;
+    }
+    b = &fs->blk[fs->blk[1].used > fs->blk[0].used];
+    off = k - b->first;                  /* huge when k < first */
+    if (!(b->n && (off < b->n || (off == b->n && mode == LKF_MAP_WRITE)) &&
+          (off + 1) * size <= AIDNAV_FILE_BLOCK)) {
+        if (!(b = load_block(fs, k))) return NULL;
+        off = k - b->first;
+        if ((off + 1) * size > AIDNAV_FILE_BLOCK) {
+            fail(fs, "internal block error");
+            return NULL;
+        }
+    }
+    b->used = ++fs->tick;
+    if (mode != LKF_MAP_READ) {
+        b->dirty = 1;
+        if (off >= b->n) b->n = (uint32_t)off + 1u;
+        if (k == fs->count) fs->count++;
+    }
+    return b->buf + (size_t)off * size;
 }
 
 static int file_write(void *ctx, uint64_t k, const uint8_t *rec, size_t size)
 {
-    aidnav_file_t *fs = (aidnav_file_t *)ctx;
-    long off;
-    if (fs->f && size == fs->hdr.record_size && k <= fs->count &&
-        (off = in_block(fs, k, size)) >= 0) {
-        memcpy(fs->blk + (size_t)off * size, rec, size);
-        if ((uint64_t)off >= fs->blk_n) fs->blk_n = (uint32_t)off + 1u;
-        fs->blk_dirty = 1;
-        if (k == fs->count) fs->count++;
-        return 0;
-    }
-    return file_write_slow(fs, k, rec, size);
-}
-
-static int file_write_slow(aidnav_file_t *fs, uint64_t k, const uint8_t *rec, size_t size)
-{
-    const uint64_t per = (uint64_t)records_per_block(fs);
-    if (!fs->f || size != fs->hdr.record_size) return fail(fs, "bad record size %zu", size);
-    if (k > fs->count) return fail(fs, "record %llu written out of order", (unsigned long long)k);
-    if (load_block(fs, k) != 0) return -1;
-    if (k - fs->blk_first >= per) return fail(fs, "internal block error");
-    memcpy(fs->blk + (k - fs->blk_first) * size, rec, size);
-    if (k - fs->blk_first >= fs->blk_n) fs->blk_n = (uint32_t)(k - fs->blk_first + 1);
-    fs->blk_dirty = 1;
-    if (k == fs->count) fs->count++;
+    uint8_t *p = file_map(ctx, k, size, LKF_MAP_WRITE);
+    if (!p) return -1;
+    memcpy(p, rec, size);
     return 0;
 }
 
 static int file_read(void *ctx, uint64_t k, uint8_t *rec, size_t size)
 {
-    aidnav_file_t *fs = (aidnav_file_t *)ctx;
-    long off;
-    if (fs->f && size == fs->hdr.record_size && k < fs->count &&
-        (off = in_block(fs, k, size)) >= 0 && (uint64_t)off < fs->blk_n) {
-        memcpy(rec, fs->blk + (size_t)off * size, size);
-        return 0;
-    }
-    if (!fs->f || size != fs->hdr.record_size) return fail(fs, "bad record size %zu", size);
-    if (k >= fs->count) return fail(fs, "record %llu beyond the %llu records",
-                                    (unsigned long long)k, (unsigned long long)fs->count);
-    if (load_block(fs, k) != 0) return -1;
-    memcpy(rec, fs->blk + (k - fs->blk_first) * size, size);
+    const uint8_t *p = file_map(ctx, k, size, LKF_MAP_READ);
+    if (!p) return -1;
+    memcpy(rec, p, size);
     return 0;
 }
 
@@ -261,7 +268,7 @@ int aidnav_file_close(aidnav_file_t *fs)
     uint8_t b[AIDNAV_FILE_HEADER_SIZE];
     int rc = 0;
     if (!fs->f) return fail(fs, "not open");
-    if (flush_block(fs) != 0) rc = -1;
+    if (flush_block(fs, &fs->blk[0]) != 0 || flush_block(fs, &fs->blk[1]) != 0) rc = -1;
     fs->hdr.count = fs->count;
     if (fs->hdr.state == 0) fs->hdr.state = 1;
     encode_header(&fs->hdr, b);
@@ -278,5 +285,6 @@ lkf_storage_t aidnav_file_storage(aidnav_file_t *fs)
     s.ctx = fs;
     s.write = file_write;
     s.read = file_read;
+    s.map = file_map;
     return s;
 }

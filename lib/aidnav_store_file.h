@@ -22,10 +22,14 @@
  *     192 u8[64]   reserved (0)
  *   record k at byte 256 + k * record size.
  *
- * Reads and writes go through a block buffer inside aidnav_file_t (1 MiB,
- * so the struct is about 1 MiB: allocate it statically), so the backward
- * pass (records read in reverse) costs one read per block, not per record
- * (1 MiB blocks measured 0.05 s per 1e6 records faster than 64 KiB).
+ * Reads and writes go through two block buffers inside aidnav_file_t (1 MiB
+ * each, so the struct is about 2 MiB: allocate it statically), so the
+ * backward pass (records read in reverse) costs one read per block, not per
+ * record (1 MiB blocks measured 0.05 s per 1e6 records faster than 64 KiB);
+ * two, so that the backward pass, which reads up to LKF_RTS_LANES records
+ * ahead of its rewrites (lkf.h), never evicts a block it still rewrites.
+ * The storage maps records in place (lkf_storage_t.map): a pointer stays
+ * valid until a record of a third block is used.
  * An opened file is rejected with a clear message (aidnav_file_error)
  * when it is not an aidnav storage file, of another version, record size,
  * byte order or configuration, or shorter than its header says (truncated).
@@ -56,15 +60,21 @@ typedef struct {
     uint8_t meta[AIDNAV_FILE_META_SIZE];
 } aidnav_file_header_t;
 
+/* One block buffer: records [first, first + n) of the file. */
+typedef struct {
+    uint8_t buf[AIDNAV_FILE_BLOCK];
+    uint64_t first;
+    uint32_t n;                    /* 0: empty */
+    int dirty;
+    uint64_t used;                 /* last use (for the choice of which to reuse) */
+} aidnav_file_block_t;
+
 typedef struct {
     FILE *f;
     aidnav_file_header_t hdr;
     uint64_t count;                /* records in the file (highest k + 1) */
-    /* block buffer: records [blk_first, blk_first + blk_n) */
-    uint8_t blk[AIDNAV_FILE_BLOCK];
-    uint64_t blk_first;
-    uint32_t blk_n;
-    int blk_dirty;
+    uint64_t tick;
+    aidnav_file_block_t blk[2];    /* the two blocks last used */
     char path[512];
     char err[640];
 } aidnav_file_t;
@@ -80,7 +90,7 @@ int aidnav_file_open(aidnav_file_t *fs, const char *path,
 /* Set the header state / metadata (written at close). */
 void aidnav_file_set_state(aidnav_file_t *fs, uint32_t state);
 void aidnav_file_set_meta(aidnav_file_t *fs, const void *meta, size_t size);
-/* Flush the block buffer, write the header with the record count, close.
+/* Flush the block buffers, write the header with the record count, close.
  * 0 or -1. */
 int aidnav_file_close(aidnav_file_t *fs);
 /* The lkf_storage_t reading and writing this file. */

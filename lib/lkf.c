@@ -45,7 +45,8 @@ static int finite(double v) { return v - v == 0.0; }
 #if defined(__GNUC__) && (LKF_NMAX % 4 == 0) && !defined(LKF_NO_VECTOR) && \
     (defined(__x86_64__) || defined(__aarch64__))
 typedef double vec_t __attribute__((vector_size(32)));
-typedef double vecu_t __attribute__((vector_size(32), aligned(8), may_alias));
+/* unaligned loads and stores (records mapped in place lie at any address) */
+typedef double vecu_t __attribute__((vector_size(32), aligned(1), may_alias));
 #define VL 4
 #define VLOAD(p) (*(const vecu_t *)(const void *)(p))
 #define VSTORE(p, v) (*(vecu_t *)(void *)(p) = (v))
@@ -321,6 +322,16 @@ LKF_INLINE void unpack_xp(const uint8_t *rec, double *x, double P[W][W], int n)
 }
 #endif
 
+/* Bytes unpack_xp / unpack_dense may read past a record's packed P (the
+ * vector loads of its last rows: W - n doubles); a record read in place
+ * (lkf_storage_t.map) is unpacked where it lies only when its user bytes
+ * cover them, else from a copy. */
+#ifdef LKF_VSYM
+#define UNPACK_IN_PLACE(user_bytes, n) ((user_bytes) >= 8u * (size_t)(W - (n)))
+#else
+#define UNPACK_IN_PLACE(user_bytes, n) ((void)(user_bytes), (void)(n), 1)
+#endif
+
 /* Record payload <-> x (W, zero-padded) and full symmetric P. */
 LKF_INLINE void pack_xp(uint8_t *rec, const double *x, const double *P /* W x W */, int n)
 {
@@ -336,11 +347,7 @@ LKF_INLINE void pack_xp(uint8_t *rec, const double *x, const double *P /* W x W 
  * index < n (LKF_E_ARG) and every value finite (LKF_E_NONFINITE), in one
  * pass.
  */
-typedef struct {
-    double d[W];
-    int nc;
-    uint8_t off[LKF_NNZ_MAX];
-} fsplit_t;
+typedef lkf_fsplit_t fsplit_t;          /* lkf.h */
 
 LKF_INLINE lkf_status_t split_F(const lkf_sparse_t *F, int n, fsplit_t *s)
 {
@@ -732,16 +739,17 @@ LKF_INLINE void store_n(uint8_t *rec, const lkf_t *kf, int n, int nr)
 lkf_status_t lkf_store(const lkf_t *kf, const lkf_storage_t *st, uint64_t k,
                        const void *user, size_t user_bytes)
 {
-    uint8_t rec[LKF_RECORD_MAX];
+    uint8_t rec[LKF_RECORD_MAX], *p = rec;
     size_t size;
     if (!kf || !st || !st->write || user_bytes > LKF_USER_MAX) return LKF_E_ARG;
     size = lkf_record_size(kf->n, user_bytes);
-    CALL_N(, store_n, kf->n, rec, kf);
+    if (st->map && !(p = st->map(st->ctx, k, size, LKF_MAP_WRITE))) return LKF_E_STORAGE;
+    CALL_N(, store_n, kf->n, p, kf);
     if (user_bytes) {
-        if (user) memcpy(rec + size - user_bytes, user, user_bytes);
-        else memset(rec + size - user_bytes, 0, user_bytes);
+        if (user) memcpy(p + size - user_bytes, user, user_bytes);
+        else memset(p + size - user_bytes, 0, user_bytes);
     }
-    if (st->write(st->ctx, k, rec, size) != 0) return LKF_E_STORAGE;
+    if (!st->map && st->write(st->ctx, k, rec, size) != 0) return LKF_E_STORAGE;
     return LKF_OK;
 }
 
@@ -772,13 +780,22 @@ lkf_status_t lkf_load(const lkf_storage_t *st, int n, size_t user_bytes,
                       uint64_t k, double *x, double *P, void *user)
 {
     uint8_t rec[LKF_RECORD_MAX];
+    const uint8_t *p = rec;
     size_t size;
     if (!st || !st->read || n < 1 || n > LKF_NMAX || user_bytes > LKF_USER_MAX)
         return LKF_E_ARG;
     size = lkf_record_size(n, user_bytes);
-    if (st->read(st->ctx, k, rec, size) != 0) return LKF_E_STORAGE;
-    CALL_N(, load_n, n, rec, x, P);
-    if (user && user_bytes) memcpy(user, rec + size - user_bytes, user_bytes);
+    if (st->map) {
+        if (!(p = st->map(st->ctx, k, size, LKF_MAP_READ))) return LKF_E_STORAGE;
+        if (P && !UNPACK_IN_PLACE(user_bytes, n)) {
+            memcpy(rec, p, size);
+            p = rec;
+        }
+    } else if (st->read(st->ctx, k, rec, size) != 0) {
+        return LKF_E_STORAGE;
+    }
+    CALL_N(, load_n, n, p, x, P);
+    if (user && user_bytes) memcpy(user, p + size - user_bytes, user_bytes);
     return LKF_OK;
 }
 
@@ -788,6 +805,10 @@ lkf_status_t lkf_load(const lkf_storage_t *st, int n, size_t user_bytes,
  *     C'  = P_p^-1 (F P_f)
  *     x_s = x_f + C (x_s1 - x_p)
  *     P_s = P_f + C (P_s1 - P_p) C'
+ * in two stages: the gain (rts_gain: x_p, P_p, C', from record k and the
+ * transition alone) for the LKF_RTS_LANES lanes at once, their
+ * instructions interleaved, then the recursion (rts_recursion: x_s, P_s)
+ * lane by lane.
  * The sparse F makes F P_f and P_p cheap (sandwich).  The solve is an LDL'
  * factorisation (symmetric Gaussian elimination, Golub & Van Loan §4.1):
  * P_p = U' diag(p)^-1 U with U upper triangular and the pivots p on its
@@ -800,52 +821,71 @@ lkf_status_t lkf_load(const lkf_storage_t *st, int n, size_t user_bytes,
  * U only from column i on (the rest is never read).  The two products with
  * C are row operations; of P_s only the upper triangle is formed, then
  * mirrored: exactly symmetric.
- * Returns 0, or -1 when P_p is not positive definite.
+ * rts_gain returns a bit mask of the lanes whose P_p is not positive
+ * definite (0: all are).
  */
-LKF_INLINE int rts_step(lkf_rts_t *ws, const lkf_sparse_t *F, const fsplit_t *s,
-                        const double *Q, const double *u, const double *xf,
-                        int n, int nr)
+#define NL LKF_RTS_LANES
+LKF_INLINE unsigned rts_gain(lkf_rts_t *ws, int n, int nr)
 {
-    double (*C)[W] = ws->FP, (*U)[W] = ws->U, (*Us)[W] = ws->Us, (*D)[W] = ws->D;
-    double xp[W], dx[W];
-    vrow xs;
-    int i, m;
-    /* x_p = F x_f + u;  FP = F P_f;  P_p = FP F' + Q (in U) */
-    apply_F(F, s, xf, u, xp);
-    sandwich(F, s, &ws->Pf[0][0], Q, C, U, n, nr);
-    /* D = P_s1 - P_p */
-    UNROLL for (i = 0; i < nr; i++) vst(D[i], vsub(vld(ws->Ps[i]), vld(U[i])));
+    lkf_rts_lane_t *const g = ws->lane;
+    unsigned bad = 0;
+    int i, m, j;
+    /* x_p = F x_f + u;  C = F P_f;  P_p = C F' + Q */
+    for (j = 0; j < NL; j++) {
+        apply_F(&g[j].F, &g[j].fs, g[j].xf, g[j].u, g[j].xp);
+        sandwich(&g[j].F, &g[j].fs, &g[j].Pf[0][0], g[j].Q, g[j].C, g[j].Pp, n, nr);
+        /* padding rows (generic path only): identity, so their solution is 0 */
+        for (i = n; i < nr; i++) g[j].Pp[i][i] = 1.0;
+    }
     FENCE();
-    /* padding rows (generic path only): identity, so their solution is 0 */
-    for (i = n; i < nr; i++) U[i][i] = 1.0;
-    /* LDL' with the forward substitution of FP (into Y = C) */
+    /* LDL' with the forward substitution of F P_f (into Y = C) */
     UNROLL for (i = 0; i < nr; i++) {
-        vrow a = vld(U[i]), y = vld(C[i]);
-        double p, ip;
-        UNROLL for (m = 0; m < i; m++) {
-            const double l = U[m][i];
-            a = vfms_from(a, l, vld(Us[m]), i);
-            y = vfms_from(y, l, vld(C[m]), 0);
+        vrow a[NL], y[NL];
+        UNROLL for (j = 0; j < NL; j++) {
+            a[j] = vld(g[j].Pp[i]);
+            y[j] = vld(g[j].C[i]);
         }
-        vst(U[i], a);
-        p = U[i][i];
-        if (!(p > 0.0) || !finite(p)) return -1;
-        ip = 1.0 / p;
-        vst(Us[i], vscale(a, ip));
-        vst(C[i], vscale(y, ip));
+        UNROLL for (m = 0; m < i; m++)
+            UNROLL for (j = 0; j < NL; j++) {
+                const double l = g[j].U[m][i];
+                a[j] = vfms_from(a[j], l, vld(g[j].Us[m]), i);
+                y[j] = vfms_from(y[j], l, vld(g[j].C[m]), 0);
+            }
+        UNROLL for (j = 0; j < NL; j++) vst(g[j].U[i], a[j]);
+        UNROLL for (j = 0; j < NL; j++) {
+            const double p = g[j].U[i][i], ip = 1.0 / p;
+            if (!(p > 0.0) || !finite(p)) bad |= 1u << j;
+            vst(g[j].Us[i], vscale(a[j], ip));
+            vst(g[j].C[i], vscale(y[j], ip));
+        }
         FENCE();
     }
     /* back substitution: C' in place of Y */
     UNROLL for (i = nr - 1; i >= 0; i--) {
-        vrow c = vld(C[i]);
-        UNROLL for (m = i + 1; m < nr; m++) c = vfms_from(c, Us[i][m], vld(C[m]), 0);
-        vst(C[i], c);
+        vrow c[NL];
+        UNROLL for (j = 0; j < NL; j++) c[j] = vld(g[j].C[i]);
+        UNROLL for (m = i + 1; m < nr; m++)
+            UNROLL for (j = 0; j < NL; j++) c[j] = vfms_from(c[j], g[j].Us[i][m], vld(g[j].C[m]), 0);
+        UNROLL for (j = 0; j < NL; j++) vst(g[j].C[i], c[j]);
         FENCE();
     }
-    /* C holds C' (C[m][i] = C_im).  x_s = x_f + sum_m dx_m C'[m] */
-    vst(dx, vsub(vld(ws->xs), vld(xp)));
+    return bad;
+}
+
+/* x_s, P_s of the lane's step from those of the next step (in ws). */
+LKF_INLINE void rts_recursion(lkf_rts_t *ws, const lkf_rts_lane_t *g, int n, int nr)
+{
+    double (*D)[W] = ws->D;
+    const double (*C)[W] = g->C;         /* C' (C[m][i] = C_im) */
+    double dx[W];
+    vrow xs;
+    int i, m;
+    /* D = P_s1 - P_p */
+    UNROLL for (i = 0; i < nr; i++) vst(D[i], vsub(vld(ws->Ps[i]), vld(g->Pp[i])));
+    /* x_s = x_f + sum_m dx_m C'[m] */
+    vst(dx, vsub(vld(ws->xs), vld(g->xp)));
     FENCE();
-    xs = vld(xf);
+    xs = vld(g->xf);
     UNROLL for (m = 0; m < nr; m++) xs = vfma(xs, dx[m], vld(C[m]));
     vst(ws->xs, xs);
     /* E = D C' (in place of D) */
@@ -857,12 +897,71 @@ LKF_INLINE int rts_step(lkf_rts_t *ws, const lkf_sparse_t *F, const fsplit_t *s,
     FENCE();
     /* P_s = P_f + C E, upper triangle, then mirrored */
     UNROLL for (i = 0; i < nr; i++) {
-        vrow p = vld(ws->Pf[i]);
+        vrow p = vld(g->Pf[i]);
         UNROLL for (m = 0; m < nr; m++) p = vfma_from(p, C[m][i], vld(D[m]), i);
         vst(ws->Ps[i], p);
     }
     mirror_upper(ws->Ps, n);
+}
+
+/* Record k of the backward pass into lane g (g->recp: where it is rewritten)
+ * and its x_f, P_f (the padding stays 0).  Returns 0 or -1. */
+LKF_INLINE int rts_record_n(lkf_rts_lane_t *g, const lkf_storage_t *st, size_t size,
+                            size_t user_bytes, uint64_t k, double *x, double P[W][W], int n)
+{
+    const uint8_t *src = g->rec;
+    if (st->map) {
+        if (!(g->recp = st->map(st->ctx, k, size, LKF_MAP_UPDATE))) return -1;
+        src = g->recp;
+        if (!UNPACK_IN_PLACE(user_bytes, n)) {
+            memcpy(g->rec, g->recp, size);
+            src = g->rec;
+        }
+    } else {
+        if (st->read(st->ctx, k, g->rec, size) != 0) return -1;
+        g->recp = g->rec;
+    }
+    unpack_xp(src, x, P, n);
     return 0;
+}
+
+/* Record k into lane g: its x_f, P_f, and the transition into k+1 from the
+ * user bytes `user_next` (of record k+1), checked. */
+LKF_INLINE lkf_status_t rts_lane_load(lkf_rts_t *ws, lkf_rts_lane_t *g, const lkf_storage_t *st,
+                                      size_t size, size_t user_bytes, uint64_t k,
+                                      const uint8_t *user_next,
+                                      lkf_transition_fn transition, void *ctx, int n)
+{
+    lkf_sparse_t *F = &g->F;
+    if (rts_record_n(g, st, size, user_bytes, k, g->xf, g->Pf, n) != 0) return LKF_E_STORAGE;
+    F->nnz = 0;
+    memset(g->Q, 0, sizeof g->Q);
+    vst(g->u, vzero());
+    if (transition(ctx, user_next, F, g->Q, g->u) != 0) return LKF_E_CALLBACK;
+    /* A transition with the pattern of the last validated one (the usual
+     * case) is only checked for finite values and its diagonal re-summed. */
+    if (F->nnz == ws->pnnz && memcmp(F->row, ws->prow, sizeof ws->prow) == 0 &&
+        memcmp(F->col, ws->pcol, sizeof ws->pcol) == 0) {
+        int j;
+        if (!all_finite(F->val, F->nnz)) return LKF_E_CALLBACK;
+        vst(g->fs.d, vzero());
+        for (j = 0; j < ws->nd; j++) g->fs.d[F->row[ws->dg[j]]] += F->val[ws->dg[j]];
+        g->fs.nc = ws->pnc;
+        memcpy(g->fs.off, ws->poff, sizeof ws->poff);
+    } else {
+        int e;
+        ws->pnnz = -1;
+        if (split_F(F, n, &g->fs) != LKF_OK) return LKF_E_CALLBACK;
+        memcpy(ws->prow, F->row, sizeof ws->prow);
+        memcpy(ws->pcol, F->col, sizeof ws->pcol);
+        ws->pnnz = F->nnz;
+        for (e = 0, ws->nd = 0; e < F->nnz; e++)
+            if (F->row[e] == F->col[e]) ws->dg[ws->nd++] = (uint8_t)e;
+        ws->pnc = g->fs.nc;
+        memcpy(ws->poff, g->fs.off, sizeof ws->poff);
+    }
+    if (!all_finite(g->Q, LKF_NPACK(n)) || !all_finite(g->u, n)) return LKF_E_CALLBACK;
+    return LKF_OK;
 }
 
 LKF_INLINE lkf_status_t smooth_n(lkf_rts_t *ws, const lkf_storage_t *st,
@@ -870,63 +969,46 @@ LKF_INLINE lkf_status_t smooth_n(lkf_rts_t *ws, const lkf_storage_t *st,
                                  lkf_transition_fn transition, void *ctx,
                                  int n, int nr)
 {
-    lkf_sparse_t F;
-    fsplit_t fs;
-    double Q[LKF_NPACK(LKF_NMAX)], u[W], xf[W];
+    lkf_rts_lane_t *const g = ws->lane;
     const size_t size = lkf_record_size(n, user_bytes);
-    uint64_t k;
-    /* The sparsity pattern of the last validated F and its diagonal
-     * entries: a transition with the same pattern (the usual case) is only
-     * checked for finite values and its diagonal re-summed. */
-    uint8_t prow[LKF_NNZ_MAX], pcol[LKF_NNZ_MAX], dg[LKF_NNZ_MAX];
-    int pnnz = -1, nd = 0;
+    uint64_t k = nrec - 1;               /* records k.. are smoothed */
 
-    memset(&F, 0, sizeof F);
-    memset(&fs, 0, sizeof fs);
+    ws->pnnz = -1;
+    if (rts_record_n(&g[0], st, size, user_bytes, k, ws->xs, ws->Ps, n) != 0) return LKF_E_STORAGE;
+    memcpy(ws->user_next, g[0].recp + size - user_bytes, user_bytes);
 
-    if (st->read(st->ctx, nrec - 1, ws->rec, size) != 0) return LKF_E_STORAGE;
-    unpack_xp(ws->rec, ws->xs, ws->Ps, n);
-    /* LKF_USER_MAX bytes, a constant-size copy: ws->rec has room for them
-     * past any record's payload (LKF_RECORD_MAX), user_next is as large, and
-     * the callback reads only its user_bytes. */
-    memcpy(ws->user_next, ws->rec + size - user_bytes, LKF_USER_MAX);
-    vst(xf, vzero());                    /* its padding stays 0 */
-
-    for (k = nrec - 1; k-- > 0;) {
-        if (st->read(st->ctx, k, ws->rec, size) != 0) return LKF_E_STORAGE;
-        unpack_xp(ws->rec, xf, ws->Pf, n);   /* padding of Pf stays 0 */
-
-        F.nnz = 0;
-        memset(Q, 0, sizeof Q);
-        vst(u, vzero());
-        if (transition(ctx, ws->user_next, &F, Q, u) != 0) return LKF_E_CALLBACK;
-        if (F.nnz == pnnz && memcmp(F.row, prow, sizeof prow) == 0 &&
-            memcmp(F.col, pcol, sizeof pcol) == 0) {
-            int j;
-            if (!all_finite(F.val, F.nnz)) return LKF_E_CALLBACK;
-            vst(fs.d, vzero());
-            for (j = 0; j < nd; j++) fs.d[F.row[dg[j]]] += F.val[dg[j]];
-        } else {
-            int e;
-            pnnz = -1;
-            if (split_F(&F, n, &fs) != LKF_OK) return LKF_E_CALLBACK;
-            memcpy(prow, F.row, sizeof prow);
-            memcpy(pcol, F.col, sizeof pcol);
-            pnnz = F.nnz;
-            for (e = 0, nd = 0; e < F.nnz; e++)
-                if (F.row[e] == F.col[e]) dg[nd++] = (uint8_t)e;
+    while (k > 0) {
+        /* lanes j < nl take steps k-1-j; a failure to load lane j is
+         * reported after the lanes before it are smoothed and written */
+        lkf_status_t err = LKF_OK;
+        int nl = k < NL ? (int)k : NL, j;
+        unsigned bad;
+        for (j = 0; j < nl; j++) {
+            const uint8_t *un = j ? g[j - 1].recp + size - user_bytes : ws->user_next;
+            err = rts_lane_load(ws, &g[j], st, size, user_bytes, k - 1 - (uint64_t)j, un,
+                                transition, ctx, n);
+            if (err != LKF_OK) { nl = j; break; }
         }
-        if (!all_finite(Q, LKF_NPACK(n)) || !all_finite(u, n)) return LKF_E_CALLBACK;
-        if (rts_step(ws, &F, &fs, Q, u, xf, n, nr) != 0) return LKF_E_NOT_PD;
-
-        /* Rewrite record k with the smoothed estimate; its user bytes stay
-         * in place (and describe the transition into k: next step's F). */
-        memcpy(ws->user_next, ws->rec + size - user_bytes, LKF_USER_MAX);
-        pack_xp(ws->rec, ws->xs, &ws->Ps[0][0], n);
-        if (st->write(st->ctx, k, ws->rec, size) != 0) return LKF_E_STORAGE;
+        if (nl == 0) return err;
+        /* unused lanes compute a copy of lane 0 (at the end of the pass) */
+        for (j = nl; j < NL; j++) g[j] = g[0];
+        bad = rts_gain(ws, n, nr);
+        for (j = 0; j < nl; j++) {
+            if (bad & (1u << j)) return LKF_E_NOT_PD;
+            rts_recursion(ws, &g[j], n, nr);
+            /* Rewrite the record with the smoothed estimate; its user bytes
+             * stay in place (and describe the transition into it). */
+            pack_xp(g[j].recp, ws->xs, &ws->Ps[0][0], n);
+            if (!st->map && st->write(st->ctx, k - 1 - (uint64_t)j, g[j].rec, size) != 0)
+                return LKF_E_STORAGE;
+        }
+        if (err != LKF_OK) return err;
+        memcpy(ws->user_next, g[nl - 1].recp + size - user_bytes, user_bytes);
+        k -= (uint64_t)nl;
     }
     return LKF_OK;
 }
+#undef NL
 
 lkf_status_t lkf_smooth(lkf_rts_t *ws, const lkf_storage_t *st, int n,
                         size_t user_bytes, uint64_t nrec,

@@ -164,13 +164,30 @@ typedef struct {
  *     returns 0, or non-zero on failure (e.g. k never written).
  *  3. The forward pass writes records 0, 1, 2, ... in order, and may rewrite
  *     the last one; the backward pass reads N-1 down to 0 and rewrites each
- *     record it has read.
+ *     record it has read, up to LKF_RTS_LANES reads ahead of its writes
+ *     (it reads k-1 .. k-LKF_RTS_LANES, then rewrites them in that order).
  *  4. The callbacks must not call back into lkf.
+ *  5. map is optional (NULL: lkf uses read and write only; a storage built
+ *     field by field must set it).  map(ctx, k, size, mode) returns a
+ *     pointer to the `size` bytes of record k in the storage's own memory,
+ *     so lkf packs and unpacks records in place instead of copying them
+ *     through read and write, or NULL on failure.  mode LKF_MAP_READ:
+ *     record k as last written, only read through the pointer;
+ *     LKF_MAP_UPDATE: the same, and lkf may rewrite it through the pointer;
+ *     LKF_MAP_WRITE: record k to be written whole (k as for write; the
+ *     bytes are undefined until lkf writes them).  What lkf writes through
+ *     the pointer is record k as if passed to write.  A pointer stays valid
+ *     until the storage is next called for a record more than
+ *     LKF_RTS_LANES records away from k.
  */
+#define LKF_MAP_READ 0
+#define LKF_MAP_UPDATE 1
+#define LKF_MAP_WRITE 2
 typedef struct {
     void *ctx;
     int (*write)(void *ctx, uint64_t k, const uint8_t *rec, size_t size);
     int (*read)(void *ctx, uint64_t k, uint8_t *rec, size_t size);
+    uint8_t *(*map)(void *ctx, uint64_t k, size_t size, int mode);
 } lkf_storage_t;
 
 /*
@@ -182,17 +199,53 @@ typedef struct {
 typedef int (*lkf_transition_fn)(void *ctx, const uint8_t *user,
                                  lkf_sparse_t *F, double *Q, double *u);
 
-/* Workspace of the backward pass (caller-allocated, about 3.5 KB). */
+/* F = diag(d) + N split for the kernels (lkf.c; part of lkf_rts_t only). */
+typedef struct {
+    double d[LKF_NMAX];                  /* diagonal, duplicates summed */
+    int nc;                              /* off-diagonal entries */
+    uint8_t off[LKF_NNZ_MAX];            /* their indices in the lkf_sparse_t */
+} lkf_fsplit_t;
+
+/*
+ * Lanes of the backward pass: the gain C_k = P_f(k) F' P_p(k+1)^-1 does not
+ * depend on the smoothed estimates, so lkf_smooth computes it for
+ * LKF_RTS_LANES consecutive steps at once with their instructions
+ * interleaved (the LDL' solve is a chain of dependent divisions and
+ * multiply-adds; independent chains fill each other's latency), then runs
+ * the smoothed recursion through them one by one.  Same operations per
+ * step in the same order as one lane: the results do not depend on it.
+ */
+#ifndef LKF_RTS_LANES
+#define LKF_RTS_LANES 2
+#endif
+
+/* One step of the backward pass (inside lkf_rts_t). */
+typedef struct {
+    lkf_sparse_t F;                      /* transition into step k+1 */
+    lkf_fsplit_t fs;
+    double Q[LKF_NPACK(LKF_NMAX)];
+    double u[LKF_NMAX];
+    double xf[LKF_NMAX];                 /* x_f(k) */
+    double xp[LKF_NMAX];                 /* x_p(k+1) */
+    double Pf[LKF_NMAX][LKF_NMAX];       /* P_f(k) */
+    double Pp[LKF_NMAX][LKF_NMAX];       /* P_p(k+1) */
+    double C[LKF_NMAX][LKF_NMAX];        /* F P_f(k), then Y, then C' */
+    double U[LKF_NMAX][LKF_NMAX];        /* U of the LDL' of P_p(k+1) */
+    double Us[LKF_NMAX][LKF_NMAX];       /* rows of U over their pivots */
+    uint8_t rec[LKF_RECORD_MAX];         /* record k (storage without map) */
+    uint8_t *recp;                       /* record k: rec, or in the storage */
+} lkf_rts_lane_t;
+
+/* Workspace of the backward pass (caller-allocated, about 8 KB). */
 typedef struct {
     double xs[LKF_NMAX];                 /* x_s(k+1) */
     double Ps[LKF_NMAX][LKF_NMAX];       /* P_s(k+1) */
-    double Pf[LKF_NMAX][LKF_NMAX];       /* P_f(k) */
-    double FP[LKF_NMAX][LKF_NMAX];       /* F P_f(k), then Y, then C' */
-    double U[LKF_NMAX][LKF_NMAX];        /* P_p(k+1), then U of its LDL' */
-    double Us[LKF_NMAX][LKF_NMAX];       /* rows of U over their pivots */
     double D[LKF_NMAX][LKF_NMAX];        /* P_s(k+1) - P_p(k+1), then D C' */
-    uint8_t rec[LKF_RECORD_MAX];         /* record k */
+    lkf_rts_lane_t lane[LKF_RTS_LANES];
     uint8_t user_next[LKF_USER_MAX];     /* user bytes of record k+1 */
+    /* the sparsity pattern of the last validated F (lkf_smooth) */
+    int pnnz, nd, pnc;
+    uint8_t prow[LKF_NNZ_MAX], pcol[LKF_NNZ_MAX], dg[LKF_NNZ_MAX], poff[LKF_NNZ_MAX];
 } lkf_rts_t;
 
 size_t lkf_record_size(int n, size_t user_bytes);

@@ -306,6 +306,135 @@ static void memory_and_file_backends_are_bit_identical(void **st)
     unlink(path);
 }
 
+/*
+ * The three ways records travel give bit-identical results over a mission
+ * that spans several file blocks: the memory storage mapped in place
+ * (lkf_storage_t.map), the same storage through read/write only (a copy
+ * per record), and the file storage (two block buffers, mapped in place),
+ * whose backward pass reads up to LKF_RTS_LANES records ahead of its
+ * rewrites across block boundaries.  n = 7 with 20 user bytes: records are
+ * unpacked where they lie (the n = 3 test above takes the copy path).
+ */
+#define LN 7
+#define LU 20
+#define LK 12001                         /* 3.4 file blocks of 3 495 records */
+static double LF[LN][LN], LQ[LN][LN];
+static int long_transition(void *ctx, const uint8_t *user, lkf_sparse_t *F, double *Q, double *u)
+{
+    uint32_t k; int i, j, q = 0;
+    (void)ctx;
+    memcpy(&k, user, 4);
+    for (i = 0; i < LN; i++) for (j = 0; j < LN; j++) if (LF[i][j] != 0.0) lkf_sparse_add(F, i, j, LF[i][j]);
+    for (i = 0; i < LN; i++) for (j = i; j < LN; j++) Q[q++] = LQ[i][j];
+    for (i = 0; i < LN; i++) u[i] = 1e-3 * (double)(k % 7) * (double)(i + 1);
+    return 0;
+}
+static void long_forward(const lkf_storage_t *s)
+{
+    lkf_t kf; lkf_sparse_t F; lkf_row_t H[2] = {{0}, {0}};
+    double Q[LKF_NPACK(LN)], u[LN], x0[LN] = {0}, P0[LN * LN] = {0};
+    const double R[4] = {0.5, 0.1, 0.1, 0.7};
+    uint8_t ub[LU] = {0};
+    int i, k;
+    for (i = 0; i < LN; i++) P0[i * LN + i] = 1.0 + 0.1 * i;
+    lkf_row_add(&H[0], 0, 1.0); lkf_row_add(&H[0], 5, 1.0);
+    lkf_row_add(&H[1], 1, 1.0); lkf_row_add(&H[1], 6, 1.0);
+    assert_int_equal(lkf_init(&kf, LN, x0, P0), LKF_OK);
+    for (k = 0; k < LK; k++) {
+        const uint32_t kk = (uint32_t)k;
+        const double z[2] = {sin(0.01 * k), cos(0.013 * k)};
+        memcpy(ub, &kk, 4);
+        if (k > 0) {
+            memset(&F, 0, sizeof F); memset(u, 0, sizeof u);
+            long_transition(NULL, ub, &F, Q, u);
+            assert_int_equal(lkf_predict(&kf, &F, Q, u), LKF_OK);
+        }
+        if (k % 3 == 0) assert_int_equal(lkf_update(&kf, 2, H, z, NULL, R), LKF_OK);
+        assert_int_equal(lkf_store(&kf, s, (uint64_t)k, ub, LU), LKF_OK);
+    }
+}
+
+static void mapped_copied_and_file_records_are_bit_identical_over_file_blocks(void **st)
+{
+    static uint8_t bufa[LK * 300], bufb[LK * 300];
+    static lkf_rts_t ws; static aidnav_file_t fs;
+    char path[] = "/tmp/aidnav-test-lkf-XXXXXX";
+    aidnav_mem_t ma, mb; lkf_storage_t sa, sb, sf; aidnav_file_header_t hdr;
+    const size_t rs = lkf_record_size(LN, LU);
+    int fd, i, j, k;
+    (void)st;
+    assert_int_equal(rs, 300);
+    for (i = 0; i < LN; i++) {
+        LF[i][i] = 0.999 - 0.01 * i;
+        LQ[i][i] = 1e-3 * (1.0 + i);
+        if (i + 2 < LN) LF[i][i + 2] = 0.05;
+        for (j = i + 1; j < LN; j++) LQ[i][j] = LQ[j][i] = 1e-5 * (double)(i + j);
+    }
+    aidnav_mem_init(&ma, bufa, sizeof bufa); sa = aidnav_mem_storage(&ma);
+    aidnav_mem_init(&mb, bufb, sizeof bufb); sb = aidnav_mem_storage(&mb);
+    assert_non_null(sa.map);
+    sb.map = NULL;                       /* every record through read/write */
+    long_forward(&sa);
+    long_forward(&sb);
+    assert_memory_equal(bufa, bufb, LK * rs);
+    assert_int_equal(lkf_smooth(&ws, &sa, LN, LU, LK, long_transition, NULL), LKF_OK);
+    assert_int_equal(lkf_smooth(&ws, &sb, LN, LU, LK, long_transition, NULL), LKF_OK);
+    assert_memory_equal(bufa, bufb, LK * rs);
+    fd = mkstemp(path); assert_true(fd >= 0); close(fd);
+    memset(&hdr, 0, sizeof hdr);
+    hdr.record_size = (uint32_t)rs; hdr.n = LN; hdr.user_bytes = LU; hdr.config_hash = 7;
+    assert_true(LK * rs > 3 * AIDNAV_FILE_BLOCK);
+    assert_int_equal(aidnav_file_create(&fs, path, &hdr), 0);
+    sf = aidnav_file_storage(&fs);
+    long_forward(&sf);
+    assert_int_equal(aidnav_file_close(&fs), 0);
+    assert_int_equal(aidnav_file_open(&fs, path, &hdr), 0);
+    sf = aidnav_file_storage(&fs);
+    assert_int_equal(lkf_smooth(&ws, &sf, LN, LU, LK, long_transition, NULL), LKF_OK);
+    assert_int_equal(aidnav_file_close(&fs), 0);
+    assert_int_equal(aidnav_file_open(&fs, path, &hdr), 0);
+    sf = aidnav_file_storage(&fs);
+    for (k = 0; k < LK; k++) {
+        double xa[LN], Pa[LN * LN], xb[LN], Pb[LN * LN];
+        uint8_t ua[LU], ub[LU];
+        assert_int_equal(lkf_load(&sa, LN, LU, (uint64_t)k, xa, Pa, ua), LKF_OK);
+        assert_int_equal(lkf_load(&sf, LN, LU, (uint64_t)k, xb, Pb, ub), LKF_OK);
+        assert_memory_equal(xa, xb, sizeof xa);
+        assert_memory_equal(Pa, Pb, sizeof Pa);
+        assert_memory_equal(ua, ub, sizeof ua);
+    }
+    /* the smoothed records differ from the filtered ones (the pass ran) */
+    {
+        double x0[LN], P0[LN * LN];
+        assert_int_equal(lkf_load(&sa, LN, LU, 0, x0, P0, NULL), LKF_OK);
+        aidnav_mem_init(&mb, bufb, sizeof bufb); sb = aidnav_mem_storage(&mb);
+        long_forward(&sb);
+        assert_memory_not_equal(bufa, bufb, rs);
+    }
+    assert_int_equal(aidnav_file_close(&fs), 0);
+    unlink(path);
+}
+
+/* A storage whose map fails: lkf_store and lkf_load report it. */
+static uint8_t *no_map(void *ctx, uint64_t k, size_t size, int mode) { (void)ctx; (void)k; (void)size; (void)mode; return NULL; }
+static void failing_map_is_a_storage_failure(void **st)
+{
+    static uint8_t buf[4096];
+    static lkf_rts_t ws;
+    aidnav_mem_t m; lkf_storage_t s; lkf_t kf, before;
+    double x0[2] = {0, 0}, P0[4] = {1, 0, 0, 1}, x[2];
+    (void)st;
+    aidnav_mem_init(&m, buf, sizeof buf); s = aidnav_mem_storage(&m);
+    lkf_init(&kf, 2, x0, P0);
+    assert_int_equal(lkf_store(&kf, &s, 0, NULL, 0), LKF_OK);
+    s.map = no_map;
+    memcpy(&before, &kf, sizeof kf);
+    assert_int_equal(lkf_store(&kf, &s, 1, NULL, 0), LKF_E_STORAGE);
+    assert_memory_equal(&kf, &before, sizeof kf);
+    assert_int_equal(lkf_load(&s, 2, 0, 0, x, NULL, NULL), LKF_E_STORAGE);
+    assert_int_equal(lkf_smooth(&ws, &s, 2, 0, 1, long_transition, NULL), LKF_E_STORAGE);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -316,6 +445,8 @@ int main(void)
         cmocka_unit_test(sparse_predict_equals_dense_products),
         cmocka_unit_test(failed_calls_leave_the_filter_byte_identical),
         cmocka_unit_test(memory_and_file_backends_are_bit_identical),
+        cmocka_unit_test(mapped_copied_and_file_records_are_bit_identical_over_file_blocks),
+        cmocka_unit_test(failing_map_is_a_storage_failure),
     };
     return cmocka_run_group_tests_name("lkf", tests, NULL, NULL);
 }

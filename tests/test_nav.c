@@ -304,6 +304,7 @@ static void storage_failure_returns_a_status_and_leaves_the_state_byte_identical
     aidnav_init(&NAV, &cfg, &s);
     tm_run(&tc, &NAV, NULL, NULL);
     NAV.store.write = fail_write;
+    NAV.store.map = NULL;                /* through write, which fails */
     memcpy(&before, &NAV, sizeof NAV);
     h.utime = NAV.t_prev + 100000; h.heading = 1.0;
     assert_int_equal(aidnav_heading(&NAV, &h), AIDNAV_E_STORAGE);
@@ -367,7 +368,7 @@ static void covariance_stays_positive_definite_over_24_hours_with_long_dropouts(
     /* 86 400 steps: a storage that accepts and discards the records is
      * enough to watch the covariance. */
     (void)m;
-    s.ctx = NULL; s.write = discard_write; s.read = no_read;
+    s.ctx = NULL; s.write = discard_write; s.read = no_read; s.map = NULL;
     aidnav_init(&NAV, &cfg, &s);
     assert_int_equal(tm_run(&tc, &NAV, pd_check, NULL), 0);
     assert_true(NAV.count.steps > 86000);

@@ -62,6 +62,7 @@ static lkf_storage_t wrapper(navd_t *d)
     st.ctx = &d->store;
     st.write = st_write;
     st.read = st_read;
+    st.map = NULL;                       /* through st_write: it may discard */
     return st;
 }
 
