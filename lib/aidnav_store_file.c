@@ -68,8 +68,8 @@ static void reset(aidnav_file_t *fs, const char *path)
         fs->blk[i].first = 0;
         fs->blk[i].n = 0;
         fs->blk[i].dirty = 0;
-        fs->blk[i].used = 0;
     }
+    fs->cur = 0;
     fs->err[0] = '\0';
     snprintf(fs->path, sizeof fs->path, "%s", path ? path : "(null)");
 }
@@ -169,9 +169,10 @@ static int flush_block(aidnav_file_t *fs, aidnav_file_block_t *b)
     return 0;
 }
 
-/* The block buffer holding record k, loading its block into the buffer
- * used longer ago when neither holds it.  Blocks are aligned to multiples
- * of records_per_block, so a reverse scan reads each block once. */
+/* Make a block buffer hold record k's block and the current one (blk[cur]):
+ * the one that holds it, else the other one (used longer ago), written back
+ * and loaded.  Blocks are aligned to multiples of records_per_block, so a
+ * reverse scan reads each block once. */
 static aidnav_file_block_t *load_block(aidnav_file_t *fs, uint64_t k)
 {
     const size_t rs = fs->hdr.record_size;
@@ -179,9 +180,14 @@ static aidnav_file_block_t *load_block(aidnav_file_t *fs, uint64_t k)
     const uint64_t first = k / per * per;
     aidnav_file_block_t *b;
     uint64_t n;
-    if (fs->blk[0].n && fs->blk[0].first == first) return &fs->blk[0];
-    if (fs->blk[1].n && fs->blk[1].first == first) return &fs->blk[1];
-    b = fs->blk[0].used <= fs->blk[1].used ? &fs->blk[0] : &fs->blk[1];
+    int i;
+    for (i = 0; i < 2; i++)
+        if (fs->blk[i].n && fs->blk[i].first == first) {
+            fs->cur = i;
+            return &fs->blk[i];
+        }
+    i = 1 - fs->cur;
+    b = &fs->blk[i];
     if (flush_block(fs, b) != 0) return NULL;
     n = fs->count > first ? fs->count - first : 0;
     if (n > per) n = per;
@@ -194,17 +200,13 @@ static aidnav_file_block_t *load_block(aidnav_file_t *fs, uint64_t k)
             return NULL;
         }
     }
-    /* an empty block (appending its first record) holds n = 0 records
-     * but is in use: mark it with first and let map set n */
-    b->n = (uint32_t)n;
+    b->n = (uint32_t)n;                  /* 0: a new block, its first record to come */
+    fs->cur = i;
     return b;
 }
 
-/* Record k in place (lkf.h, storage rule 5).  The fast path: k in the
- * block used last. */
-static uint8_t *file_map(void *ctx, uint64_t k, size_t size, int mode)
+static uint8_t *file_map_slow(aidnav_file_t *fs, uint64_t k, size_t size, int mode)
 {
-    aidnav_file_t *fs = (aidnav_file_t *)ctx;
     aidnav_file_block_t *b;
     uint64_t off;
     if (!fs->f || size != fs->hdr.record_size) {
@@ -219,24 +221,41 @@ static uint8_t *file_map(void *ctx, uint64_t k, size_t size, int mode)
                  (unsigned long long)fs->count);
         return NULL;
     }
-    b = &fs->blk[fs->blk[1].used > fs->blk[0].used];
-    off = k - b->first;                  /* huge when k < first */
-    if (!(b->n && (off < b->n || (off == b->n && mode == LKF_MAP_WRITE)) &&
-          (off + 1) * size <= AIDNAV_FILE_BLOCK)) {
-        if (!(b = load_block(fs, k))) return NULL;
-        off = k - b->first;
-        if ((off + 1) * size > AIDNAV_FILE_BLOCK) {
-            fail(fs, "internal block error");
-            return NULL;
-        }
+    if (!(b = load_block(fs, k))) return NULL;
+    off = k - b->first;
+    if ((off + 1) * size > AIDNAV_FILE_BLOCK || off > b->n) {
+        fail(fs, "internal block error");
+        return NULL;
     }
-    b->used = ++fs->tick;
     if (mode != LKF_MAP_READ) {
         b->dirty = 1;
-        if (off >= b->n) b->n = (uint32_t)off + 1u;
+        if (off == b->n) b->n++;
         if (k == fs->count) fs->count++;
     }
     return b->buf + (size_t)off * size;
+}
+
+/* Record k in place (lkf.h, storage rule 5).  Fast paths: a record of the
+ * block used last, and the next record appended to it. */
+static uint8_t *file_map(void *ctx, uint64_t k, size_t size, int mode)
+{
+    aidnav_file_t *fs = (aidnav_file_t *)ctx;
+    aidnav_file_block_t *b = &fs->blk[fs->cur];
+    const uint64_t off = k - b->first;   /* huge when k < first */
+    if (fs->f && size == fs->hdr.record_size) {
+        if (off < b->n && k < fs->count) {
+            if (mode != LKF_MAP_READ) b->dirty = 1;
+            return b->buf + (size_t)off * size;
+        }
+        if (mode == LKF_MAP_WRITE && k == fs->count && off == b->n &&
+            (off + 1) * size <= AIDNAV_FILE_BLOCK) {
+            b->dirty = 1;
+            b->n++;
+            fs->count++;
+            return b->buf + (size_t)off * size;
+        }
+    }
+    return file_map_slow(fs, k, size, mode);
 }
 
 static int file_write(void *ctx, uint64_t k, const uint8_t *rec, size_t size)

@@ -66,14 +66,13 @@ typedef struct {
     uint64_t first;
     uint32_t n;                    /* 0: empty */
     int dirty;
-    uint64_t used;                 /* last use (for the choice of which to reuse) */
 } aidnav_file_block_t;
 
 typedef struct {
     FILE *f;
     aidnav_file_header_t hdr;
     uint64_t count;                /* records in the file (highest k + 1) */
-    uint64_t tick;
+    int cur;                       /* blk[cur]: the block used last */
     aidnav_file_block_t blk[2];    /* the two blocks last used */
     char path[512];
     char err[640];
