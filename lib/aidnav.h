@@ -13,11 +13,11 @@
  * exactly; nav7.h holds the model's matrices.
  *
  * Memory and I/O: aidnav_t is a complete struct of fixed size
- * (sizeof(aidnav_t), about 5 KB); the caller allocates it.  The core never
- * allocates, never does I/O and has no global state; storage is reached only
- * through the lkf_storage_t callbacks (memory: aidnav_store_mem.h, file:
- * aidnav_store_file.h).  Not thread-safe per object; distinct objects are
- * independent.
+ * (sizeof(aidnav_t), about 12 KB with the smoother's workspace); the caller
+ * allocates it.  The core never allocates, never does I/O and has no global
+ * state; storage is reached only through the lkf_storage_t callbacks (memory:
+ * aidnav_store_mem.h, file: aidnav_store_file.h).  Not thread-safe per
+ * object; distinct objects are independent.
  *
  * Failure: every function returns an aidnav_status_t (AIDNAV_OK = 0).  A call
  * that fails — a non-finite or out-of-range sample, time going backwards,

@@ -230,11 +230,12 @@ LKF_INLINE void mirror_upper(double P[W][W], int n)
     for (i = 0; i < W; i++) vst(P[i], r[i]);
 }
 
-/* P += Q (packed upper, n) on the upper triangle, then mirrored.  Row i of
- * Q as vectors: loaded from the packed array at offset PK0(i) - i, so that
- * lane j holds Q_ij for i <= j < n; lanes j >= n are masked to 0 (padding)
- * and lanes j < i (the lower triangle) are overwritten by the mirror. */
-LKF_INLINE void add_packed_mirror(double P[W][W], const double *Q, int n)
+/* P += Q (packed upper, n) on the upper triangle, then mirrored when
+ * `mirror` (else the lower triangle is left undefined).  Row i of Q as
+ * vectors: loaded from the packed array at offset PK0(i) - i, so that lane
+ * j holds Q_ij for i <= j < n; lanes j >= n are masked to 0 (padding) and
+ * lanes j < i (the lower triangle) are overwritten by the mirror. */
+LKF_INLINE void add_packed(double P[W][W], const double *Q, int n, int mirror)
 {
     double qb[LKF_NPACK(W) + W];
     vrow r[W];
@@ -247,7 +248,7 @@ LKF_INLINE void add_packed_mirror(double P[W][W], const double *Q, int n)
     UNROLL for (i = 0; i < n; i++)
         for (k = 0; k < NV; k++)
             r[i].v[k] += MASK_COLS(VLOAD(qb + PK0(i, n) - i + VL * k), VL * k, n);
-    mirror8(r);
+    if (mirror) mirror8(r);
     for (i = 0; i < W; i++) vst(P[i], r[i]);
 }
 
@@ -299,15 +300,16 @@ LKF_INLINE void mirror_upper(double P[W][W], int n)
         UNROLL for (j = i + 1; j < n; j++) P[j][i] = P[i][j];
 }
 
-/* P += Q (packed upper) on the upper triangle, then mirrored. */
-LKF_INLINE void add_packed_mirror(double P[W][W], const double *Q, int n)
+/* P += Q (packed upper) on the upper triangle, then mirrored when
+ * `mirror` (else the lower triangle is left undefined). */
+LKF_INLINE void add_packed(double P[W][W], const double *Q, int n, int mirror)
 {
     int i, j;
     UNROLL for (i = 0; i < n; i++)
         UNROLL for (j = i; j < n; j++) {
             const double v = P[i][j] + Q[PK0(i, n) + j - i];
             P[i][j] = v;
-            P[j][i] = v;
+            if (mirror) P[j][i] = v;
         }
 }
 
@@ -367,6 +369,56 @@ LKF_INLINE lkf_status_t split_F(const lkf_sparse_t *F, int n, fsplit_t *s)
     return fin == 0.0 ? LKF_OK : LKF_E_NONFINITE;
 }
 
+/* c := np, only the bytes that mean something (the rest of c stays as it
+ * was: objects that saw the same calls stay byte-identical). */
+static void pattern_commit(lkf_fpattern_t *c, const lkf_fpattern_t *np)
+{
+    c->nnz = np->nnz;
+    c->nd = np->nd;
+    c->nc = np->nc;
+    memcpy(c->row, np->row, (size_t)np->nnz);
+    memcpy(c->col, np->col, (size_t)np->nnz);
+    memcpy(c->dg, np->dg, (size_t)np->nd);
+    memcpy(c->off, np->off, (size_t)np->nc);
+}
+
+/*
+ * split_F through the pattern cache c.  A new pattern is split and checked
+ * in full and returned in *np (the caller commits it to c once its own call
+ * has succeeded: a failing call leaves its objects byte-identical); np
+ * NULL: committed at once.  *fresh tells which happened.
+ */
+LKF_INLINE lkf_status_t split_cached(const lkf_sparse_t *F, int n, const lkf_fpattern_t *c,
+                                     fsplit_t *s, lkf_fpattern_t *np, int *fresh)
+{
+    const int nnz = F->nnz;
+    int j;
+    if (nnz == c->nnz && memcmp(F->row, c->row, (size_t)nnz) == 0 &&
+        memcmp(F->col, c->col, (size_t)nnz) == 0) {
+        if (!all_finite(F->val, nnz)) return LKF_E_NONFINITE;
+        vst(s->d, vzero());
+        for (j = 0; j < c->nd; j++) s->d[F->row[c->dg[j]]] += F->val[c->dg[j]];
+        s->nc = c->nc;
+        for (j = 0; j < c->nc; j++) s->off[j] = c->off[j];
+        *fresh = 0;
+        return LKF_OK;
+    }
+    {
+        const lkf_status_t st = split_F(F, n, s);
+        int e;
+        if (st != LKF_OK) return st;
+        np->nnz = nnz;
+        memcpy(np->row, F->row, (size_t)nnz);
+        memcpy(np->col, F->col, (size_t)nnz);
+        for (e = 0, np->nd = 0; e < nnz; e++)
+            if (F->row[e] == F->col[e]) np->dg[np->nd++] = (uint8_t)e;
+        np->nc = s->nc;
+        memcpy(np->off, s->off, (size_t)s->nc);
+        *fresh = 1;
+        return LKF_OK;
+    }
+}
+
 /* y = F x + u (x, y: W, zero-padded; u: W, zero-padded) */
 LKF_INLINE void apply_F(const lkf_sparse_t *F, const fsplit_t *s,
                         const double *x, const double *u, double *y)
@@ -387,12 +439,13 @@ LKF_INLINE void apply_F(const lkf_sparse_t *F, const fsplit_t *s,
  * so the common case (a diagonal plus a few couplings, the 7-state model
  * has 7 + 3) costs a few row operations and no transpose; the column
  * operations only touch the upper triangle.  Q is packed and added to the
- * upper triangle, which is then mirrored: P is exactly symmetric.  P may be
- * A.  Rows >= nr of G and P are not written.
+ * upper triangle, which is then mirrored when `mirror`: P is exactly
+ * symmetric (else only its upper triangle is defined).  P may be A.  Rows
+ * >= nr of G and P are not written.
  */
 LKF_INLINE void sandwich(const lkf_sparse_t *F, const fsplit_t *s,
                          const double *A /* W x W */, const double *Q,
-                         double G[W][W], double P[W][W], int n, int nr)
+                         double G[W][W], double P[W][W], int mirror, int n, int nr)
 {
     const vrow dv = vld(s->d);
     int e, i;
@@ -407,7 +460,7 @@ LKF_INLINE void sandwich(const lkf_sparse_t *F, const fsplit_t *s,
         const double v = F->val[k];
         for (i = 0; i <= r; i++) P[i][r] += v * G[i][c];   /* upper part */
     }
-    add_packed_mirror(P, Q, n);
+    add_packed(P, Q, n, mirror);
 }
 
 lkf_status_t lkf_sparse_add(lkf_sparse_t *F, int row, int col, double v)
@@ -524,13 +577,16 @@ LKF_INLINE lkf_status_t predict_n(lkf_t *kf, const lkf_sparse_t *F, const double
     double G[W][W];
     double xn[W], up[W];
     fsplit_t s;
-    lkf_status_t st = split_F(F, n, &s);
+    lkf_fpattern_t np;
+    int fresh;
+    lkf_status_t st = split_cached(F, n, &kf->pattern, &s, &np, &fresh);
     if (st != LKF_OK) return st;
     if (!all_finite(Q, LKF_NPACK(n)) || (u && !all_finite(u, n))) return LKF_E_NONFINITE;
+    if (fresh) pattern_commit(&kf->pattern, &np);
     vst(up, vzero());
     if (u) memcpy(up, u, 8u * (size_t)n);
     apply_F(F, &s, kf->x, up, xn);
-    sandwich(F, &s, &kf->P[0][0], Q, G, kf->P, n, nr);
+    sandwich(F, &s, &kf->P[0][0], Q, G, kf->P, 1, n, nr);
     vst(kf->x, vld(xn));
     return LKF_OK;
 }
@@ -539,7 +595,7 @@ lkf_status_t lkf_predict(lkf_t *kf, const lkf_sparse_t *F, const double *Q,
                          const double *u)
 {
     lkf_status_t st;
-    if (!kf || !F || !Q) return LKF_E_ARG;
+    if (!kf || !F || !Q || F->nnz < 0 || F->nnz > LKF_NNZ_MAX) return LKF_E_ARG;
     CALL_N(st =, predict_n, kf->n, kf, F, Q, u);
     return st;
 }
@@ -833,7 +889,8 @@ LKF_INLINE unsigned rts_gain(lkf_rts_t *ws, int n, int nr)
     /* x_p = F x_f + u;  C = F P_f;  P_p = C F' + Q */
     for (j = 0; j < NL; j++) {
         apply_F(&g[j].F, &g[j].fs, g[j].xf, g[j].u, g[j].xp);
-        sandwich(&g[j].F, &g[j].fs, &g[j].Pf[0][0], g[j].Q, g[j].C, g[j].Pp, n, nr);
+        /* P_p: its upper triangle (all the solve and the recursion read) */
+        sandwich(&g[j].F, &g[j].fs, &g[j].Pf[0][0], g[j].Q, g[j].C, g[j].Pp, 0, n, nr);
         /* padding rows (generic path only): identity, so their solution is 0 */
         for (i = n; i < nr; i++) g[j].Pp[i][i] = 1.0;
     }
@@ -872,14 +929,18 @@ LKF_INLINE unsigned rts_gain(lkf_rts_t *ws, int n, int nr)
     return bad;
 }
 
-/* x_s, P_s of the lane's step from those of the next step (in ws). */
-LKF_INLINE void rts_recursion(lkf_rts_t *ws, const lkf_rts_lane_t *g, int n, int nr)
+/* x_s, P_s of the lane's step from those of the next step (in ws).  Of the
+ * symmetric P_p, P_s1, P_s and D only the upper triangles are formed and
+ * read (D[i][m] for m < i as D[m][i]). */
+LKF_INLINE void rts_recursion(lkf_rts_t *ws, lkf_rts_lane_t *g, int n, int nr)
 {
     double (*D)[W] = ws->D;
-    const double (*C)[W] = g->C;         /* C' (C[m][i] = C_im) */
+    double (*E)[W] = g->U;               /* (U is free after the gain) */
+    double (*C)[W] = g->C;               /* C' (C[m][i] = C_im) */
     double dx[W];
     vrow xs;
     int i, m;
+    (void)n;
     /* D = P_s1 - P_p */
     UNROLL for (i = 0; i < nr; i++) vst(D[i], vsub(vld(ws->Ps[i]), vld(g->Pp[i])));
     /* x_s = x_f + sum_m dx_m C'[m] */
@@ -888,20 +949,19 @@ LKF_INLINE void rts_recursion(lkf_rts_t *ws, const lkf_rts_lane_t *g, int n, int
     xs = vld(g->xf);
     UNROLL for (m = 0; m < nr; m++) xs = vfma(xs, dx[m], vld(C[m]));
     vst(ws->xs, xs);
-    /* E = D C' (in place of D) */
+    /* E = D C' */
     UNROLL for (i = 0; i < nr; i++) {
         vrow acc = vzero();
-        UNROLL for (m = 0; m < nr; m++) acc = vfma(acc, D[i][m], vld(C[m]));
-        vst(D[i], acc);
+        UNROLL for (m = 0; m < nr; m++) acc = vfma(acc, m < i ? D[m][i] : D[i][m], vld(C[m]));
+        vst(E[i], acc);
     }
     FENCE();
-    /* P_s = P_f + C E, upper triangle, then mirrored */
+    /* P_s = P_f + C E, upper triangle */
     UNROLL for (i = 0; i < nr; i++) {
         vrow p = vld(g->Pf[i]);
-        UNROLL for (m = 0; m < nr; m++) p = vfma_from(p, C[m][i], vld(D[m]), i);
+        UNROLL for (m = 0; m < nr; m++) p = vfma_from(p, C[m][i], vld(E[m]), i);
         vst(ws->Ps[i], p);
     }
-    mirror_upper(ws->Ps, n);
 }
 
 /* Record k of the backward pass into lane g (g->recp: where it is rewritten)
@@ -935,30 +995,16 @@ LKF_INLINE lkf_status_t rts_lane_load(lkf_rts_t *ws, lkf_rts_lane_t *g, const lk
     lkf_sparse_t *F = &g->F;
     if (rts_record_n(g, st, size, user_bytes, k, g->xf, g->Pf, n) != 0) return LKF_E_STORAGE;
     F->nnz = 0;
-    memset(g->Q, 0, sizeof g->Q);
+    memset(g->Q, 0, 8u * (size_t)LKF_NPACK(n));
     vst(g->u, vzero());
     if (transition(ctx, user_next, F, g->Q, g->u) != 0) return LKF_E_CALLBACK;
-    /* A transition with the pattern of the last validated one (the usual
-     * case) is only checked for finite values and its diagonal re-summed. */
-    if (F->nnz == ws->pnnz && memcmp(F->row, ws->prow, sizeof ws->prow) == 0 &&
-        memcmp(F->col, ws->pcol, sizeof ws->pcol) == 0) {
-        int j;
-        if (!all_finite(F->val, F->nnz)) return LKF_E_CALLBACK;
-        vst(g->fs.d, vzero());
-        for (j = 0; j < ws->nd; j++) g->fs.d[F->row[ws->dg[j]]] += F->val[ws->dg[j]];
-        g->fs.nc = ws->pnc;
-        memcpy(g->fs.off, ws->poff, sizeof ws->poff);
-    } else {
-        int e;
-        ws->pnnz = -1;
-        if (split_F(F, n, &g->fs) != LKF_OK) return LKF_E_CALLBACK;
-        memcpy(ws->prow, F->row, sizeof ws->prow);
-        memcpy(ws->pcol, F->col, sizeof ws->pcol);
-        ws->pnnz = F->nnz;
-        for (e = 0, ws->nd = 0; e < F->nnz; e++)
-            if (F->row[e] == F->col[e]) ws->dg[ws->nd++] = (uint8_t)e;
-        ws->pnc = g->fs.nc;
-        memcpy(ws->poff, g->fs.off, sizeof ws->poff);
+    {
+        int fresh;
+        if (F->nnz < 0 || F->nnz > LKF_NNZ_MAX ||
+            split_cached(F, n, &ws->pattern, &g->fs, &ws->pattern, &fresh) != LKF_OK) {
+            ws->pattern.nnz = -1;        /* (possibly half-written) */
+            return LKF_E_CALLBACK;
+        }
     }
     if (!all_finite(g->Q, LKF_NPACK(n)) || !all_finite(g->u, n)) return LKF_E_CALLBACK;
     return LKF_OK;
@@ -973,7 +1019,7 @@ LKF_INLINE lkf_status_t smooth_n(lkf_rts_t *ws, const lkf_storage_t *st,
     const size_t size = lkf_record_size(n, user_bytes);
     uint64_t k = nrec - 1;               /* records k.. are smoothed */
 
-    ws->pnnz = -1;
+    ws->pattern.nnz = -1;
     if (rts_record_n(&g[0], st, size, user_bytes, k, ws->xs, ws->Ps, n) != 0) return LKF_E_STORAGE;
     memcpy(ws->user_next, g[0].recp + size - user_bytes, user_bytes);
 

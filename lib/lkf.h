@@ -142,11 +142,31 @@ typedef struct {
 lkf_status_t lkf_sparse_add(lkf_sparse_t *F, int row, int col, double v);
 lkf_status_t lkf_row_add(lkf_row_t *h, int idx, double v);
 
+/* F = diag(d) + N split for the kernels (lkf.c; inside lkf_t, lkf_rts_t). */
+typedef struct {
+    double d[LKF_NMAX];                  /* diagonal, duplicates summed */
+    int nc;                              /* off-diagonal entries */
+    uint8_t off[LKF_NNZ_MAX];            /* their indices in the lkf_sparse_t */
+} lkf_fsplit_t;
+
+/* The sparsity pattern of the last transition checked (lkf.c; inside
+ * lkf_t and lkf_rts_t): a transition with the same pattern, the usual case,
+ * is only checked for finite values and its diagonal re-summed. */
+typedef struct {
+    int nnz;                             /* entries (0 after lkf_init: the empty F) */
+    int nd;                              /* diagonal entries */
+    int nc;                              /* off-diagonal entries */
+    uint8_t row[LKF_NNZ_MAX], col[LKF_NNZ_MAX];
+    uint8_t dg[LKF_NNZ_MAX];             /* indices of the diagonal entries */
+    uint8_t off[LKF_NNZ_MAX];            /* indices of the off-diagonal ones */
+} lkf_fpattern_t;
+
 /* Filter state. All fields may be read; change them only through lkf_*. */
 typedef struct {
     int n;                               /* state dimension, 1..LKF_NMAX */
     double x[LKF_NMAX];                  /* estimate */
     double P[LKF_NMAX][LKF_NMAX];        /* covariance, exactly symmetric */
+    lkf_fpattern_t pattern;              /* of the last lkf_predict's F */
 } lkf_t;
 
 /* What a scalar update did (pass NULL if not wanted). */
@@ -199,12 +219,7 @@ typedef struct {
 typedef int (*lkf_transition_fn)(void *ctx, const uint8_t *user,
                                  lkf_sparse_t *F, double *Q, double *u);
 
-/* F = diag(d) + N split for the kernels (lkf.c; part of lkf_rts_t only). */
-typedef struct {
-    double d[LKF_NMAX];                  /* diagonal, duplicates summed */
-    int nc;                              /* off-diagonal entries */
-    uint8_t off[LKF_NNZ_MAX];            /* their indices in the lkf_sparse_t */
-} lkf_fsplit_t;
+
 
 /*
  * Lanes of the backward pass: the gain C_k = P_f(k) F' P_p(k+1)^-1 does not
@@ -230,22 +245,20 @@ typedef struct {
     double Pf[LKF_NMAX][LKF_NMAX];       /* P_f(k) */
     double Pp[LKF_NMAX][LKF_NMAX];       /* P_p(k+1) */
     double C[LKF_NMAX][LKF_NMAX];        /* F P_f(k), then Y, then C' */
-    double U[LKF_NMAX][LKF_NMAX];        /* U of the LDL' of P_p(k+1) */
+    double U[LKF_NMAX][LKF_NMAX];        /* U of the LDL' of P_p(k+1), then D C' */
     double Us[LKF_NMAX][LKF_NMAX];       /* rows of U over their pivots */
     uint8_t rec[LKF_RECORD_MAX];         /* record k (storage without map) */
     uint8_t *recp;                       /* record k: rec, or in the storage */
 } lkf_rts_lane_t;
 
-/* Workspace of the backward pass (caller-allocated, about 8 KB). */
+/* Workspace of the backward pass (caller-allocated, about 10 KB). */
 typedef struct {
     double xs[LKF_NMAX];                 /* x_s(k+1) */
     double Ps[LKF_NMAX][LKF_NMAX];       /* P_s(k+1) */
-    double D[LKF_NMAX][LKF_NMAX];        /* P_s(k+1) - P_p(k+1), then D C' */
+    double D[LKF_NMAX][LKF_NMAX];        /* P_s(k+1) - P_p(k+1), upper triangle */
     lkf_rts_lane_t lane[LKF_RTS_LANES];
     uint8_t user_next[LKF_USER_MAX];     /* user bytes of record k+1 */
-    /* the sparsity pattern of the last validated F (lkf_smooth) */
-    int pnnz, nd, pnc;
-    uint8_t prow[LKF_NNZ_MAX], pcol[LKF_NNZ_MAX], dg[LKF_NNZ_MAX], poff[LKF_NNZ_MAX];
+    lkf_fpattern_t pattern;              /* of the last transition */
 } lkf_rts_t;
 
 size_t lkf_record_size(int n, size_t user_bytes);
