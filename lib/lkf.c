@@ -230,26 +230,30 @@ LKF_INLINE void mirror_upper(double P[W][W], int n)
     for (i = 0; i < W; i++) vst(P[i], r[i]);
 }
 
-/* P += Q (packed upper, n) on the upper triangle, then mirrored when
- * `mirror` (else the lower triangle is left undefined).  Row i of Q as
- * vectors: loaded from the packed array at offset PK0(i) - i, so that lane
- * j holds Q_ij for i <= j < n; lanes j >= n are masked to 0 (padding) and
- * lanes j < i (the lower triangle) are overwritten by the mirror. */
-LKF_INLINE void add_packed(double P[W][W], const double *Q, int n, int mirror)
+/* The rows r of P += Q (packed upper, n) on the upper triangle, then
+ * mirrored when `mirror` (else the lower triangle is left undefined).  Row
+ * i of Q as vectors: loaded from the packed array at offset PK0(i) - i, so
+ * that lane j holds Q_ij for i <= j < n; lanes j >= n are masked to 0
+ * (padding) and lanes j < i (the lower triangle) are overwritten by the
+ * mirror.  A vector that would reach past the NPACK(n) doubles of Q (the
+ * last row's, n < W) is gathered element by element.  Q is read where it
+ * lies: a copy stored just before would be loaded across its stores, which
+ * defeats store forwarding (the caller's Q has had time to drain). */
+LKF_INLINE void add_packed_rows(vrow r[W], const double *Q, int n, int mirror)
 {
-    double qb[LKF_NPACK(W) + W];
-    vrow r[W];
-    int i, k;
-    const int np = LKF_NPACK(n) < LKF_NPACK(W) ? LKF_NPACK(n) : LKF_NPACK(W);
-    for (i = 0; i + VL <= np; i += VL) VSTORE(qb + i, VLOAD(Q + i));
-    memcpy(qb + i, Q + i, 8u * (size_t)(np - i));
-    vst(qb + np, vzero());
-    for (i = 0; i < W; i++) r[i] = vld(P[i]);
+    int i, k, l;
     UNROLL for (i = 0; i < n; i++)
-        for (k = 0; k < NV; k++)
-            r[i].v[k] += MASK_COLS(VLOAD(qb + PK0(i, n) - i + VL * k), VL * k, n);
+        for (k = 0; k < NV; k++) {
+            const int o = PK0(i, n) - i + VL * k;    /* Q index of lane 0 */
+            if (o + VL <= LKF_NPACK(n)) {
+                r[i].v[k] += MASK_COLS(VLOAD(Q + o), VL * k, n);
+            } else {                     /* would read past Q: element-wise */
+                vec_t q;
+                for (l = 0; l < VL; l++) q[l] = VL * k + l >= i && VL * k + l < n ? Q[o + l] : 0.0;
+                r[i].v[k] += q;
+            }
+        }
     if (mirror) mirror8(r);
-    for (i = 0; i < W; i++) vst(P[i], r[i]);
 }
 
 /* x (n) and the full symmetric P (rows < n; the padding is not touched, the
@@ -454,6 +458,29 @@ LKF_INLINE void sandwich(const lkf_sparse_t *F, const fsplit_t *s,
         const int k = s->off[e], r = F->row[k], c = F->col[k];
         vst(G[r], vfma(vld(G[r]), F->val[k], vld(A + W * c)));
     }
+#ifdef LKF_VSYM
+    /* the rows of P stay in registers: the column operations add v G[i][c]
+     * to lane r of every row as a vector (v in lane r, 0 elsewhere), the
+     * same fused multiply-add as the scalar one; a row stored scalar by
+     * scalar and then loaded as vectors would wait for the stores. */
+    {
+        vrow p[W];
+        FENCE();
+        UNROLL for (i = 0; i < W; i++) p[i] = i < nr ? vmul(vld(G[i]), dv) : vld(P[i]);
+        for (e = 0; e < s->nc; e++) {
+            const int k = s->off[e], r = F->row[k], c = F->col[k];
+            const int h = r / VL;
+            const double v = F->val[k];
+            const vec_t ve = (vec_t)((vmask_t)(vec_t){v, v, v, v} &
+                                     ((vmask_t){0, 1, 2, 3} == (long long)(r - VL * h)));
+            int b;
+            UNROLL for (b = 0; b < NV; b++)
+                if (b == h) UNROLL for (i = 0; i < nr; i++) p[i].v[b] += G[i][c] * ve;
+        }
+        add_packed_rows(p, Q, n, mirror);
+        UNROLL for (i = 0; i < W; i++) vst(P[i], p[i]);
+    }
+#else
     UNROLL for (i = 0; i < nr; i++) vst(P[i], vmul(vld(G[i]), dv));
     for (e = 0; e < s->nc; e++) {
         const int k = s->off[e], r = F->row[k], c = F->col[k];
@@ -461,6 +488,7 @@ LKF_INLINE void sandwich(const lkf_sparse_t *F, const fsplit_t *s,
         for (i = 0; i <= r; i++) P[i][r] += v * G[i][c];   /* upper part */
     }
     add_packed(P, Q, n, mirror);
+#endif
 }
 
 lkf_status_t lkf_sparse_add(lkf_sparse_t *F, int row, int col, double v)

@@ -255,6 +255,53 @@ static void sparse_predict_equals_dense_products(void **st)
     }
 }
 
+/* Every dimension 1..LKF_NMAX, Q in a heap block of exactly NPACK(n)
+ * doubles (AddressSanitizer, in make test, fails any read past it): the
+ * sparse P F P' + Q equals the dense products and is exactly symmetric. */
+static void sparse_predict_equals_dense_products_for_every_dimension(void **st)
+{
+    int n, i, j, k;
+    (void)st;
+    for (n = 1; n <= LKF_NMAX; n++) {
+        lkf_t kf; lkf_sparse_t F = {0};
+        double x0[LKF_NMAX], P0[LKF_NMAX * LKF_NMAX], Fd[LKF_NMAX][LKF_NMAX] = {{0}}, u[LKF_NMAX];
+        double A[LKF_NMAX][LKF_NMAX], FP[LKF_NMAX][LKF_NMAX], Qf[LKF_NMAX][LKF_NMAX];
+        double *Q = malloc(sizeof(double) * (size_t)LKF_NPACK(n));
+        int q = 0;
+        assert_non_null(Q);
+        for (i = 0; i < n; i++) {
+            x0[i] = nrand(); u[i] = nrand();
+            for (j = 0; j < n; j++) A[i][j] = nrand();
+            Fd[i][i] = 1.0 + 0.1 * nrand();
+            if (i + 2 < n) Fd[i][i + 2] = 0.3 * nrand();      /* couplings both ways */
+            if (i >= 1) Fd[i][i - 1] = 0.2 * nrand();
+        }
+        for (i = 0; i < n; i++)
+            for (j = 0; j < n; j++) {
+                double a = i == j ? 1.0 : 0.0;
+                for (k = 0; k < n; k++) a += A[i][k] * A[j][k];
+                P0[i * n + j] = a;
+            }
+        for (i = 0; i < n; i++) for (j = i; j < n; j++) { Q[q] = (i == j ? 0.5 : 0.05) * (1 + urand()); Qf[i][j] = Qf[j][i] = Q[q]; q++; }
+        for (i = 0; i < n; i++) for (j = 0; j < n; j++) if (Fd[i][j] != 0) assert_int_equal(lkf_sparse_add(&F, i, j, Fd[i][j]), LKF_OK);
+        assert_int_equal(lkf_init(&kf, n, x0, P0), LKF_OK);
+        assert_int_equal(lkf_predict(&kf, &F, Q, u), LKF_OK);
+        for (i = 0; i < n; i++) for (j = 0; j < n; j++) { FP[i][j] = 0; for (k = 0; k < n; k++) FP[i][j] += Fd[i][k] * P0[k * n + j]; }
+        for (i = 0; i < n; i++) {
+            double xn = u[i];
+            for (k = 0; k < n; k++) xn += Fd[i][k] * x0[k];
+            assert_true(rel(kf.x[i], xn) < 1e-13);
+            for (j = 0; j < n; j++) {
+                double Pn = Qf[i][j];
+                for (k = 0; k < n; k++) Pn += FP[i][k] * Fd[j][k];
+                assert_true(fabs(kf.P[i][j] - Pn) < 1e-12 * (1 + fabs(Pn)));
+                assert_true(kf.P[i][j] == kf.P[j][i]);
+            }
+        }
+        free(Q);
+    }
+}
+
 static void failed_calls_leave_the_filter_byte_identical(void **st)
 {
     lkf_t kf, before; lkf_row_t h = {0}; lkf_sparse_t F = {0};
@@ -443,6 +490,7 @@ int main(void)
         cmocka_unit_test(rts_equals_batch_least_squares),
         cmocka_unit_test(correlated_R_update_equals_dense_joint_update),
         cmocka_unit_test(sparse_predict_equals_dense_products),
+        cmocka_unit_test(sparse_predict_equals_dense_products_for_every_dimension),
         cmocka_unit_test(failed_calls_leave_the_filter_byte_identical),
         cmocka_unit_test(memory_and_file_backends_are_bit_identical),
         cmocka_unit_test(mapped_copied_and_file_records_are_bit_identical_over_file_blocks),
