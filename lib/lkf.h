@@ -219,8 +219,6 @@ typedef struct {
 typedef int (*lkf_transition_fn)(void *ctx, const uint8_t *user,
                                  lkf_sparse_t *F, double *Q, double *u);
 
-
-
 /*
  * Lanes of the backward pass: the gain C_k = P_f(k) F' P_p(k+1)^-1 does not
  * depend on the smoothed estimates, so lkf_smooth computes it for
@@ -229,9 +227,12 @@ typedef int (*lkf_transition_fn)(void *ctx, const uint8_t *user,
  * multiply-adds; independent chains fill each other's latency), then runs
  * the smoothed recursion through them one by one.  Same operations per
  * step in the same order as one lane: the results do not depend on it.
+ * 3: the fastest of 1..4 on an x86-64-v3 build (make bench-core, 1e6
+ * epochs: 3 lanes smooth about 10 % faster than 2 and 25 % faster than 1;
+ * 4 run out of registers).
  */
 #ifndef LKF_RTS_LANES
-#define LKF_RTS_LANES 2
+#define LKF_RTS_LANES 3
 #endif
 
 /* One step of the backward pass (inside lkf_rts_t). */
@@ -251,7 +252,7 @@ typedef struct {
     uint8_t *recp;                       /* record k: rec, or in the storage */
 } lkf_rts_lane_t;
 
-/* Workspace of the backward pass (caller-allocated, about 10 KB). */
+/* Workspace of the backward pass (caller-allocated, about 14 KB). */
 typedef struct {
     double xs[LKF_NMAX];                 /* x_s(k+1) */
     double Ps[LKF_NMAX][LKF_NMAX];       /* P_s(k+1) */

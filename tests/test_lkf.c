@@ -361,6 +361,9 @@ static void memory_and_file_backends_are_bit_identical(void **st)
  * whose backward pass reads up to LKF_RTS_LANES records ahead of its
  * rewrites across block boundaries.  n = 7 with 20 user bytes: records are
  * unpacked where they lie (the n = 3 test above takes the copy path).
+ * Missions of LKF_RTS_LANES consecutive lengths: the lanes fall on the
+ * block boundaries at every offset, so some step's lanes straddle one
+ * (with a single length and 3 lanes, 3 | 3 495 lets them all miss).
  */
 #define LN 7
 #define LU 20
@@ -376,7 +379,7 @@ static int long_transition(void *ctx, const uint8_t *user, lkf_sparse_t *F, doub
     for (i = 0; i < LN; i++) u[i] = 1e-3 * (double)(k % 7) * (double)(i + 1);
     return 0;
 }
-static void long_forward(const lkf_storage_t *s)
+static void long_forward(const lkf_storage_t *s, int nrec)
 {
     lkf_t kf; lkf_sparse_t F; lkf_row_t H[2] = {{0}, {0}};
     double Q[LKF_NPACK(LN)], u[LN], x0[LN] = {0}, P0[LN * LN] = {0};
@@ -387,7 +390,7 @@ static void long_forward(const lkf_storage_t *s)
     lkf_row_add(&H[0], 0, 1.0); lkf_row_add(&H[0], 5, 1.0);
     lkf_row_add(&H[1], 1, 1.0); lkf_row_add(&H[1], 6, 1.0);
     assert_int_equal(lkf_init(&kf, LN, x0, P0), LKF_OK);
-    for (k = 0; k < LK; k++) {
+    for (k = 0; k < nrec; k++) {
         const uint32_t kk = (uint32_t)k;
         const double z[2] = {sin(0.01 * k), cos(0.013 * k)};
         memcpy(ub, &kk, 4);
@@ -401,15 +404,14 @@ static void long_forward(const lkf_storage_t *s)
     }
 }
 
-static void mapped_copied_and_file_records_are_bit_identical_over_file_blocks(void **st)
+static void mapped_copied_and_file_records_over(int nrec)
 {
-    static uint8_t bufa[LK * 300], bufb[LK * 300];
+    static uint8_t bufa[(LK + LKF_RTS_LANES) * 300], bufb[(LK + LKF_RTS_LANES) * 300];
     static lkf_rts_t ws; static aidnav_file_t fs;
     char path[] = "/tmp/aidnav-test-lkf-XXXXXX";
     aidnav_mem_t ma, mb; lkf_storage_t sa, sb, sf; aidnav_file_header_t hdr;
     const size_t rs = lkf_record_size(LN, LU);
     int fd, i, j, k;
-    (void)st;
     assert_int_equal(rs, 300);
     for (i = 0; i < LN; i++) {
         LF[i][i] = 0.999 - 0.01 * i;
@@ -421,27 +423,27 @@ static void mapped_copied_and_file_records_are_bit_identical_over_file_blocks(vo
     aidnav_mem_init(&mb, bufb, sizeof bufb); sb = aidnav_mem_storage(&mb);
     assert_non_null(sa.map);
     sb.map = NULL;                       /* every record through read/write */
-    long_forward(&sa);
-    long_forward(&sb);
-    assert_memory_equal(bufa, bufb, LK * rs);
-    assert_int_equal(lkf_smooth(&ws, &sa, LN, LU, LK, long_transition, NULL), LKF_OK);
-    assert_int_equal(lkf_smooth(&ws, &sb, LN, LU, LK, long_transition, NULL), LKF_OK);
-    assert_memory_equal(bufa, bufb, LK * rs);
+    long_forward(&sa, nrec);
+    long_forward(&sb, nrec);
+    assert_memory_equal(bufa, bufb, (size_t)nrec * rs);
+    assert_int_equal(lkf_smooth(&ws, &sa, LN, LU, (uint64_t)nrec, long_transition, NULL), LKF_OK);
+    assert_int_equal(lkf_smooth(&ws, &sb, LN, LU, (uint64_t)nrec, long_transition, NULL), LKF_OK);
+    assert_memory_equal(bufa, bufb, (size_t)nrec * rs);
     fd = mkstemp(path); assert_true(fd >= 0); close(fd);
     memset(&hdr, 0, sizeof hdr);
     hdr.record_size = (uint32_t)rs; hdr.n = LN; hdr.user_bytes = LU; hdr.config_hash = 7;
-    assert_true(LK * rs > 3 * AIDNAV_FILE_BLOCK);
+    assert_true((size_t)nrec * rs > 3 * AIDNAV_FILE_BLOCK);
     assert_int_equal(aidnav_file_create(&fs, path, &hdr), 0);
     sf = aidnav_file_storage(&fs);
-    long_forward(&sf);
+    long_forward(&sf, nrec);
     assert_int_equal(aidnav_file_close(&fs), 0);
     assert_int_equal(aidnav_file_open(&fs, path, &hdr), 0);
     sf = aidnav_file_storage(&fs);
-    assert_int_equal(lkf_smooth(&ws, &sf, LN, LU, LK, long_transition, NULL), LKF_OK);
+    assert_int_equal(lkf_smooth(&ws, &sf, LN, LU, (uint64_t)nrec, long_transition, NULL), LKF_OK);
     assert_int_equal(aidnav_file_close(&fs), 0);
     assert_int_equal(aidnav_file_open(&fs, path, &hdr), 0);
     sf = aidnav_file_storage(&fs);
-    for (k = 0; k < LK; k++) {
+    for (k = 0; k < nrec; k++) {
         double xa[LN], Pa[LN * LN], xb[LN], Pb[LN * LN];
         uint8_t ua[LU], ub[LU];
         assert_int_equal(lkf_load(&sa, LN, LU, (uint64_t)k, xa, Pa, ua), LKF_OK);
@@ -455,11 +457,17 @@ static void mapped_copied_and_file_records_are_bit_identical_over_file_blocks(vo
         double x0[LN], P0[LN * LN];
         assert_int_equal(lkf_load(&sa, LN, LU, 0, x0, P0, NULL), LKF_OK);
         aidnav_mem_init(&mb, bufb, sizeof bufb); sb = aidnav_mem_storage(&mb);
-        long_forward(&sb);
+        long_forward(&sb, nrec);
         assert_memory_not_equal(bufa, bufb, rs);
     }
     assert_int_equal(aidnav_file_close(&fs), 0);
     unlink(path);
+}
+static void mapped_copied_and_file_records_are_bit_identical_over_file_blocks(void **st)
+{
+    int nrec;
+    (void)st;
+    for (nrec = LK; nrec < LK + LKF_RTS_LANES; nrec++) mapped_copied_and_file_records_over(nrec);
 }
 
 /* A storage whose map fails: lkf_store and lkf_load report it. */
