@@ -373,56 +373,6 @@ LKF_INLINE lkf_status_t split_F(const lkf_sparse_t *F, int n, fsplit_t *s)
     return fin == 0.0 ? LKF_OK : LKF_E_NONFINITE;
 }
 
-/* c := np, only the bytes that mean something (the rest of c stays as it
- * was: objects that saw the same calls stay byte-identical). */
-static void pattern_commit(lkf_fpattern_t *c, const lkf_fpattern_t *np)
-{
-    c->nnz = np->nnz;
-    c->nd = np->nd;
-    c->nc = np->nc;
-    memcpy(c->row, np->row, (size_t)np->nnz);
-    memcpy(c->col, np->col, (size_t)np->nnz);
-    memcpy(c->dg, np->dg, (size_t)np->nd);
-    memcpy(c->off, np->off, (size_t)np->nc);
-}
-
-/*
- * split_F through the pattern cache c.  A new pattern is split and checked
- * in full and returned in *np (the caller commits it to c once its own call
- * has succeeded: a failing call leaves its objects byte-identical); np
- * NULL: committed at once.  *fresh tells which happened.
- */
-LKF_INLINE lkf_status_t split_cached(const lkf_sparse_t *F, int n, const lkf_fpattern_t *c,
-                                     fsplit_t *s, lkf_fpattern_t *np, int *fresh)
-{
-    const int nnz = F->nnz;
-    int j;
-    if (nnz == c->nnz && memcmp(F->row, c->row, (size_t)nnz) == 0 &&
-        memcmp(F->col, c->col, (size_t)nnz) == 0) {
-        if (!all_finite(F->val, nnz)) return LKF_E_NONFINITE;
-        vst(s->d, vzero());
-        for (j = 0; j < c->nd; j++) s->d[F->row[c->dg[j]]] += F->val[c->dg[j]];
-        s->nc = c->nc;
-        for (j = 0; j < c->nc; j++) s->off[j] = c->off[j];
-        *fresh = 0;
-        return LKF_OK;
-    }
-    {
-        const lkf_status_t st = split_F(F, n, s);
-        int e;
-        if (st != LKF_OK) return st;
-        np->nnz = nnz;
-        memcpy(np->row, F->row, (size_t)nnz);
-        memcpy(np->col, F->col, (size_t)nnz);
-        for (e = 0, np->nd = 0; e < nnz; e++)
-            if (F->row[e] == F->col[e]) np->dg[np->nd++] = (uint8_t)e;
-        np->nc = s->nc;
-        memcpy(np->off, s->off, (size_t)s->nc);
-        *fresh = 1;
-        return LKF_OK;
-    }
-}
-
 /* y = F x + u (x, y: W, zero-padded; u: W, zero-padded) */
 LKF_INLINE void apply_F(const lkf_sparse_t *F, const fsplit_t *s,
                         const double *x, const double *u, double *y)
@@ -605,12 +555,9 @@ LKF_INLINE lkf_status_t predict_n(lkf_t *kf, const lkf_sparse_t *F, const double
     double G[W][W];
     double xn[W], up[W];
     fsplit_t s;
-    lkf_fpattern_t np;
-    int fresh;
-    lkf_status_t st = split_cached(F, n, &kf->pattern, &s, &np, &fresh);
+    lkf_status_t st = split_F(F, n, &s);
     if (st != LKF_OK) return st;
     if (!all_finite(Q, LKF_NPACK(n)) || (u && !all_finite(u, n))) return LKF_E_NONFINITE;
-    if (fresh) pattern_commit(&kf->pattern, &np);
     vst(up, vzero());
     if (u) memcpy(up, u, 8u * (size_t)n);
     apply_F(F, &s, kf->x, up, xn);
@@ -1015,7 +962,7 @@ LKF_INLINE int rts_record_n(lkf_rts_lane_t *g, const lkf_storage_t *st, size_t s
 
 /* Record k into lane g: its x_f, P_f, and the transition into k+1 from the
  * user bytes `user_next` (of record k+1), checked. */
-LKF_INLINE lkf_status_t rts_lane_load(lkf_rts_t *ws, lkf_rts_lane_t *g, const lkf_storage_t *st,
+LKF_INLINE lkf_status_t rts_lane_load(lkf_rts_lane_t *g, const lkf_storage_t *st,
                                       size_t size, size_t user_bytes, uint64_t k,
                                       const uint8_t *user_next,
                                       lkf_transition_fn transition, void *ctx, int n)
@@ -1026,14 +973,7 @@ LKF_INLINE lkf_status_t rts_lane_load(lkf_rts_t *ws, lkf_rts_lane_t *g, const lk
     memset(g->Q, 0, 8u * (size_t)LKF_NPACK(n));
     vst(g->u, vzero());
     if (transition(ctx, user_next, F, g->Q, g->u) != 0) return LKF_E_CALLBACK;
-    {
-        int fresh;
-        if (F->nnz < 0 || F->nnz > LKF_NNZ_MAX ||
-            split_cached(F, n, &ws->pattern, &g->fs, &ws->pattern, &fresh) != LKF_OK) {
-            ws->pattern.nnz = -1;        /* (possibly half-written) */
-            return LKF_E_CALLBACK;
-        }
-    }
+    if (split_F(F, n, &g->fs) != LKF_OK) return LKF_E_CALLBACK;
     if (!all_finite(g->Q, LKF_NPACK(n)) || !all_finite(g->u, n)) return LKF_E_CALLBACK;
     return LKF_OK;
 }
@@ -1047,7 +987,6 @@ LKF_INLINE lkf_status_t smooth_n(lkf_rts_t *ws, const lkf_storage_t *st,
     const size_t size = lkf_record_size(n, user_bytes);
     uint64_t k = nrec - 1;               /* records k.. are smoothed */
 
-    ws->pattern.nnz = -1;
     if (rts_record_n(&g[0], st, size, user_bytes, k, ws->xs, ws->Ps, n) != 0) return LKF_E_STORAGE;
     memcpy(ws->user_next, g[0].recp + size - user_bytes, user_bytes);
 
@@ -1059,7 +998,7 @@ LKF_INLINE lkf_status_t smooth_n(lkf_rts_t *ws, const lkf_storage_t *st,
         unsigned bad;
         for (j = 0; j < nl; j++) {
             const uint8_t *un = j ? g[j - 1].recp + size - user_bytes : ws->user_next;
-            err = rts_lane_load(ws, &g[j], st, size, user_bytes, k - 1 - (uint64_t)j, un,
+            err = rts_lane_load(&g[j], st, size, user_bytes, k - 1 - (uint64_t)j, un,
                                 transition, ctx, n);
             if (err != LKF_OK) { nl = j; break; }
         }

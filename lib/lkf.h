@@ -142,31 +142,18 @@ typedef struct {
 lkf_status_t lkf_sparse_add(lkf_sparse_t *F, int row, int col, double v);
 lkf_status_t lkf_row_add(lkf_row_t *h, int idx, double v);
 
-/* F = diag(d) + N split for the kernels (lkf.c; inside lkf_t, lkf_rts_t). */
+/* F = diag(d) + N split for the kernels (lkf.c; inside lkf_rts_t). */
 typedef struct {
     double d[LKF_NMAX];                  /* diagonal, duplicates summed */
     int nc;                              /* off-diagonal entries */
     uint8_t off[LKF_NNZ_MAX];            /* their indices in the lkf_sparse_t */
 } lkf_fsplit_t;
 
-/* The sparsity pattern of the last transition checked (lkf.c; inside
- * lkf_t and lkf_rts_t): a transition with the same pattern, the usual case,
- * is only checked for finite values and its diagonal re-summed. */
-typedef struct {
-    int nnz;                             /* entries (0 after lkf_init: the empty F) */
-    int nd;                              /* diagonal entries */
-    int nc;                              /* off-diagonal entries */
-    uint8_t row[LKF_NNZ_MAX], col[LKF_NNZ_MAX];
-    uint8_t dg[LKF_NNZ_MAX];             /* indices of the diagonal entries */
-    uint8_t off[LKF_NNZ_MAX];            /* indices of the off-diagonal ones */
-} lkf_fpattern_t;
-
 /* Filter state. All fields may be read; change them only through lkf_*. */
 typedef struct {
     int n;                               /* state dimension, 1..LKF_NMAX */
     double x[LKF_NMAX];                  /* estimate */
     double P[LKF_NMAX][LKF_NMAX];        /* covariance, exactly symmetric */
-    lkf_fpattern_t pattern;              /* of the last lkf_predict's F */
 } lkf_t;
 
 /* What a scalar update did (pass NULL if not wanted). */
@@ -259,7 +246,6 @@ typedef struct {
     double D[LKF_NMAX][LKF_NMAX];        /* P_s(k+1) - P_p(k+1), upper triangle */
     lkf_rts_lane_t lane[LKF_RTS_LANES];
     uint8_t user_next[LKF_USER_MAX];     /* user bytes of record k+1 */
-    lkf_fpattern_t pattern;              /* of the last transition */
 } lkf_rts_t;
 
 size_t lkf_record_size(int n, size_t user_bytes);

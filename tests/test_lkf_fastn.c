@@ -274,8 +274,7 @@ static int bad_q_transition(void *ctx, const uint8_t *ub, lkf_sparse_t *F, doubl
 }
 
 /* Valid transitions, then on call `bad_at` a NaN in F (same sparsity
- * pattern: the smoother's cached-pattern path) or, on call `bad_at` + 100,
- * a row index out of range. */
+ * pattern) or, on call `bad_at` + 100, a row index out of range. */
 typedef struct { int calls, bad_at, kind; } badctx_t;
 static int bad_f_transition(void *ctx, const uint8_t *ub, lkf_sparse_t *F, double *Q, double *u)
 {
