@@ -22,11 +22,12 @@
  *     192 u8[64]   reserved (0)
  *   record k at byte 256 + k * record size.
  *
- * Reads and writes go through two block buffers inside aidnav_file_t (1 MiB
- * each, so the struct is about 2 MiB: allocate it statically), so the
+ * Reads and writes go through two block buffers inside aidnav_file_t (512
+ * KiB each, so the struct is about 1 MiB: allocate it statically), so the
  * backward pass (records read in reverse) costs one read per block, not per
- * record (1 MiB blocks measured 0.05 s per 1e6 records faster than 64 KiB);
- * two, so that the backward pass, which reads up to LKF_RTS_LANES records
+ * record (1e6 records of 300 bytes, forward + backward + reading back, min
+ * of 8 runs: 128 KiB 0.48 s, 256-512 KiB 0.46-0.47 s, 1 MiB 0.48 s, 2 MiB
+ * 0.49 s; 64 KiB measured 0.05 s slower than 1 MiB); two, so that the backward pass, which reads up to LKF_RTS_LANES records
  * ahead of its rewrites (lkf.h), never evicts a block it still rewrites.
  * The storage maps records in place (lkf_storage_t.map): a pointer stays
  * valid until a record of a third block is used.
@@ -48,7 +49,7 @@ extern "C" {
 #define AIDNAV_FILE_VERSION 1u
 #define AIDNAV_FILE_HEADER_SIZE 256u
 #define AIDNAV_FILE_META_SIZE 128u
-#define AIDNAV_FILE_BLOCK 1048576u
+#define AIDNAV_FILE_BLOCK 524288u
 
 typedef struct {
     uint32_t record_size;

@@ -363,11 +363,12 @@ static void memory_and_file_backends_are_bit_identical(void **st)
  * unpacked where they lie (the n = 3 test above takes the copy path).
  * Missions of LKF_RTS_LANES consecutive lengths: the lanes fall on the
  * block boundaries at every offset, so some step's lanes straddle one
- * (with a single length and 3 lanes, 3 | 3 495 lets them all miss).
+ * (a single length can miss them all: 3 lanes and 1 MiB blocks of 3 495
+ * records did).
  */
 #define LN 7
 #define LU 20
-#define LK 12001                         /* 3.4 file blocks of 3 495 records */
+#define LK 12001                         /* several file blocks (asserted below) */
 static double LF[LN][LN], LQ[LN][LN];
 static int long_transition(void *ctx, const uint8_t *user, lkf_sparse_t *F, double *Q, double *u)
 {
