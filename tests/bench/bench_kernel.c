@@ -9,6 +9,9 @@
  *   backend, RTS pass with smoothed covariances over the file, then the
  *   smoothed records read forward in time order.
  * usage: bench_kernel EPOCHS STORAGE_FILE   -> one JSON line on stdout
+ *        bench_kernel EPOCHS --memory       the same on the memory backend,
+ *                                           a heap array faulted in before the
+ *                                           clock: the computation alone
  */
 #include <math.h>
 #include <stdio.h>
@@ -18,6 +21,7 @@
 #include <time.h>
 
 #include "aidnav_store_file.h"
+#include "aidnav_store_mem.h"
 #include "bench_util.h"
 #include "lkf.h"
 #include "nav7.h"
@@ -38,13 +42,15 @@ static int transition(void *ctx, const uint8_t *ub, lkf_sparse_t *F, double *Q, 
 
 int main(int argc, char **argv)
 {
-    static aidnav_file_t fs; static lkf_rts_t ws; static model_t m;
+    static aidnav_file_t fs; static aidnav_mem_t ms; static lkf_rts_t ws; static model_t m;
     nav7_params_t par; lkf_t kf; lkf_sparse_t F; lkf_row_t Hf[2], hh;
     double Q[LKF_NPACK(NAV7_N)], u[NAV7_N], x0[NAV7_N], P0[NAV7_N * NAV7_N];
     const double dt = 0.1, v = 2.0, psi = 0.7854, p0[2] = {0, 0}, sw[2] = {1.3, 1.3};
     const float duf[3] = {(float)(v * cos(psi) * dt), (float)(v * sin(psi) * dt), 0.0f};
     double sink = 0, t0, t1, t2, t3;
     long n, k, accepted = 0;
+    int memory;
+    void *mbuf = NULL;
     aidnav_file_header_t h = {0}; lkf_storage_t st; uint8_t ub[USER];
     if (argc == 2 && strcmp(argv[1], "--model") == 0) {
         /* the model matrices, for the Python peer (bench_filterpy.py) */
@@ -67,15 +73,27 @@ int main(int argc, char **argv)
                par.compass_white_sigma * par.compass_white_sigma, psi, v, dt);
         return 0;
     }
-    if (argc != 3) { fprintf(stderr, "usage: bench_kernel EPOCHS STORAGE_FILE | bench_kernel --model\n"); return 2; }
+    if (argc != 3) { fprintf(stderr, "usage: bench_kernel EPOCHS STORAGE_FILE|--memory | bench_kernel --model\n"); return 2; }
     n = atol(argv[1]);
+    memory = strcmp(argv[2], "--memory") == 0;
     nav7_params_default(&par); nav7_const_init(&m.mc, &par); nav7_cache_init(&m.cache);
     nav7_rows_fix(Hf); nav7_row_heading(&hh);
     nav7_initial(&m.mc, p0, sw, psi, x0, P0);
     lkf_init(&kf, NAV7_N, x0, P0);
     h.record_size = (uint32_t)lkf_record_size(NAV7_N, USER); h.n = NAV7_N; h.user_bytes = USER; h.config_hash = 1;
-    if (aidnav_file_create(&fs, argv[2], &h) != 0) { fprintf(stderr, "%s\n", aidnav_file_error(&fs)); return 1; }
-    st = aidnav_file_storage(&fs);
+    if (memory) {
+        /* faulted in before the clock starts: this run times the
+         * computation alone (fresh pages would cost more than the file's
+         * page cache: about 0.15 s of page faults per 1e6 records here) */
+        const size_t bytes = (size_t)n * h.record_size;
+        if (n < 1 || !(mbuf = malloc(bytes))) { fprintf(stderr, "bench_kernel: no memory for %ld records\n", n); return 1; }
+        memset(mbuf, 0xA5, bytes);      /* (not 0: malloc + zeroing becomes an untouched calloc) */
+        aidnav_mem_init(&ms, mbuf, bytes);
+        st = aidnav_mem_storage(&ms);
+    } else {
+        if (aidnav_file_create(&fs, argv[2], &h) != 0) { fprintf(stderr, "%s\n", aidnav_file_error(&fs)); return 1; }
+        st = aidnav_file_storage(&fs);
+    }
     t0 = bench_now();
     enc(ub, (const float[3]){0, 0, 0}, 0.0f);
     for (k = 0; k < n; k++) {
@@ -111,7 +129,8 @@ int main(int argc, char **argv)
         sink += xs[0] + Ps[0];
     }
     t3 = bench_now();
-    aidnav_file_close(&fs);
+    if (memory) free(mbuf);
+    else if (aidnav_file_close(&fs) != 0) { fprintf(stderr, "%s\n", aidnav_file_error(&fs)); return 1; }
     printf("{\"epochs\": %ld, \"forward_s\": %.4f, \"smooth_s\": %.4f, \"read_s\": %.4f, \"epochs_per_s\": %.1f, "
            "\"storage_bytes_per_epoch\": %u, \"peak_rss_kb\": %ld, \"fixes_accepted\": %ld, \"sink\": %.6g}\n",
            n, t1 - t0, t2 - t1, t3 - t2, (double)n / (t3 - t0), h.record_size, bench_peak_rss_kb(), accepted, sink);

@@ -6,7 +6,9 @@ forward + RTS with smoothed covariances, file storage backend), against the
 peers bench_eigen_kernel (fixed-size Eigen) and bench_filterpy (filterpy
 batch_filter + rts_smoother), plus the navigator-level pair (bench_core /
 bench_eigen: the whole navigator with dead reckoning, through the public
-API, against the Eigen oracle).
+API, against the Eigen oracle).  For scale, not a target: the aidnav run
+again on the memory backend with its pages faulted in first (the
+computation alone), and the difference, what the file storage costs.
 
 Timings: median of RUNS runs of each program, interleaved so machine noise
 hits all alike.  instructions_per_epoch: valgrind callgrind, (Ir(N2) -
@@ -52,9 +54,10 @@ def main():
     here = os.path.dirname(os.path.abspath(__file__))
     work = tempfile.mkdtemp(prefix="aidnav-bench-", dir=os.path.dirname(os.path.abspath(a.out)))
     store = os.path.join(work, "bench.store")
-    runs = {k: [] for k in ("aidnav", "eigen", "filterpy", "nav", "nav_eigen")}
+    runs = {k: [] for k in ("aidnav", "aidnav_mem", "eigen", "filterpy", "nav", "nav_eigen")}
     for _ in range(a.runs):
         runs["aidnav"].append(run_json([b("bench_kernel"), str(a.epochs), store]))
+        runs["aidnav_mem"].append(run_json([b("bench_kernel"), str(a.epochs), "--memory"]))
         runs["eigen"].append(run_json([b("bench_eigen_kernel"), str(a.epochs)]))
         runs["filterpy"].append(run_json([a.python, os.path.join(here, "bench_filterpy.py"), b("bench_kernel"),
                                           str(a.filterpy_epochs)]))
@@ -77,6 +80,13 @@ def main():
         "filterpy_epochs": a.filterpy_epochs,
         "ratio_vs_eigen": round(med("aidnav") / med("eigen"), 3),
         "ratio_vs_filterpy": round(med("aidnav") / med("filterpy"), 1),
+        # for scale, not a target: the same run on the memory backend with its
+        # pages faulted in beforehand (the computation alone), and what the
+        # file storage adds per 1e6 epochs
+        "aidnav_memory_epochs_per_s": round(med("aidnav_mem"), 1),
+        "memory_ratio_vs_filterpy": round(med("aidnav_mem") / med("filterpy"), 1),
+        "memory_ratio_vs_eigen": round(med("aidnav_mem") / med("eigen"), 3),
+        "file_storage_s_per_1e6_epochs": round(1e6 / med("aidnav") - 1e6 / med("aidnav_mem"), 4),
         "storage_bytes_per_epoch": runs["aidnav"][0]["storage_bytes_per_epoch"],
         "eigen_history_bytes_per_epoch": runs["eigen"][0]["history_bytes_per_epoch"],
         "peak_rss_kb_1e5": rss_1e5, "peak_rss_kb_1e6": rss_1e6,
@@ -95,13 +105,16 @@ def main():
         json.dump(res, f, indent=2)
     print(f"\ncore benchmark ({a.epochs} epochs, median of {a.runs}; filterpy on {a.filterpy_epochs})")
     print(f"{'':34}{'epochs/s':>12}")
-    for name, k in (("aidnav (lkf+nav7, file storage)", "aidnav_epochs_per_s"), ("Eigen fixed-size, in RAM", "eigen_epochs_per_s"),
+    for name, k in (("aidnav (lkf+nav7, file storage)", "aidnav_epochs_per_s"),
+                    ("  same, memory storage (compute)", "aidnav_memory_epochs_per_s"), ("Eigen fixed-size, in RAM", "eigen_epochs_per_s"),
                     ("filterpy batch+rts, in RAM", "filterpy_epochs_per_s"), ("aidnav navigator (whole API)", "navigator_epochs_per_s"),
                     ("Eigen oracle navigator", "eigen_oracle_navigator_epochs_per_s")):
         print(f"{name:34}{res[k]:>12,.0f}")
     for k, t in res["targets"].items():
         print(f"{k:34}{t['value']:>12}  target {t['target']:>8}  {'met' if t['met'] else 'MISSED'}")
     print(f"peak RSS 1e5 / 1e6 epochs: {rss_1e5} / {rss_1e6} kB (Eigen 1e6: {res['eigen_peak_rss_kb_1e6']} kB)")
+    print(f"for scale: memory storage {res['memory_ratio_vs_eigen']}x Eigen, {res['memory_ratio_vs_filterpy']}x filterpy; "
+          f"the file storage adds {res['file_storage_s_per_1e6_epochs']} s per 1e6 epochs")
     print(f"wrote {a.out}")
 
 
