@@ -19,9 +19,11 @@ CORE_WARN  := -std=c99 -pedantic -Wall -Wextra -Wconversion -Wshadow \
               -Wdouble-promotion -Wstrict-prototypes -Wmissing-prototypes \
               -Wcast-qual -Wundef -Wpointer-arith -Werror
 # On x86-64 hosts with AVX2 + FMA the core's padded 8-wide row loops
-# vectorise (x86-64-v3, which valgrind also runs); elsewhere the baseline.
+# vectorise (x86-64-v3, which valgrind also runs), scheduled for the build
+# host (-mtune: no other instructions, bit-identical results; about 3 %
+# faster here); elsewhere the baseline.  The benchmark peers get the same.
 CORE_ARCH ?= $(shell grep -qw avx2 /proc/cpuinfo 2>/dev/null && grep -qw fma /proc/cpuinfo 2>/dev/null && \
-               $(CC) -march=x86-64-v3 -E -x c /dev/null >/dev/null 2>&1 && echo -march=x86-64-v3)
+               $(CC) -march=x86-64-v3 -mtune=native -E -x c /dev/null >/dev/null 2>&1 && echo -march=x86-64-v3 -mtune=native)
 # The hot loops are written as explicit row vectors (lib/lkf.c); GCC's loop
 # vectoriser only adds peeling to the short runtime-bound loops, so it is off.
 CORE_CFLAGS ?= -O3 $(CORE_ARCH) -ffp-contract=fast -fno-tree-loop-vectorize -g $(CORE_WARN)
