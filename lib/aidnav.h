@@ -13,7 +13,7 @@
  * exactly; nav7.h holds the model's matrices.
  *
  * Memory and I/O: aidnav_t is a complete struct of fixed size
- * (sizeof(aidnav_t), about 16 KB with the smoother's workspace); the caller
+ * (sizeof(aidnav_t), about 15 KB with the smoother's workspace); the caller
  * allocates it.  The core never allocates, never does I/O and has no global
  * state; storage is reached only through the lkf_storage_t callbacks (memory:
  * aidnav_store_mem.h, file: aidnav_store_file.h).  Not thread-safe per
