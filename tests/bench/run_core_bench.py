@@ -48,7 +48,7 @@ def main():
     ap.add_argument("--out", required=True)
     ap.add_argument("--epochs", type=int, default=1_000_000)
     ap.add_argument("--filterpy-epochs", type=int, default=20_000)
-    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--runs", type=int, default=5)
     a = ap.parse_args()
     b = lambda name: os.path.join(a.bin, name)
     here = os.path.dirname(os.path.abspath(__file__))
