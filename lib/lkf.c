@@ -850,8 +850,8 @@ lkf_status_t lkf_load(const lkf_storage_t *st, int n, size_t user_bytes,
  *     Y[i] = (F P_f[i] - sum_{m<i} U[m][i] Y[m]) / p_i
  * then C'[i] = Y[i] - sum_{m>i} Us[i][m] C'[m] (back substitution).  Rows of
  * U only from column i on (the rest is never read).  The two products with
- * C are row operations; of P_s only the upper triangle is formed, then
- * mirrored: exactly symmetric.
+ * C are row operations; of P_s (and of P_p, D) only the upper triangle is
+ * formed, and stored packed: the smoothed covariance is exactly symmetric.
  * rts_gain returns a bit mask of the lanes whose P_p is not positive
  * definite (0: all are).
  */
