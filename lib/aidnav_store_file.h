@@ -27,8 +27,9 @@
  * backward pass (records read in reverse) costs one read per block, not per
  * record (1e6 records of 300 bytes, forward + backward + reading back, min
  * of 8 runs: 128 KiB 0.48 s, 256-512 KiB 0.46-0.47 s, 1 MiB 0.48 s, 2 MiB
- * 0.49 s; 64 KiB measured 0.05 s slower than 1 MiB); two, so that the backward pass, which reads up to LKF_RTS_LANES records
- * ahead of its rewrites (lkf.h), never evicts a block it still rewrites.
+ * 0.49 s; 64 KiB measured 0.05 s slower than 1 MiB); two, so that the
+ * backward pass, which reads up to LKF_RTS_LANES records ahead of its
+ * rewrites (lkf.h), never evicts a block it still rewrites.
  * The storage maps records in place (lkf_storage_t.map): a pointer stays
  * valid until a record of a third block is used.
  * An opened file is rejected with a clear message (aidnav_file_error)

@@ -570,7 +570,7 @@ lkf_status_t lkf_predict(lkf_t *kf, const lkf_sparse_t *F, const double *Q,
                          const double *u)
 {
     lkf_status_t st;
-    if (!kf || !F || !Q || F->nnz < 0 || F->nnz > LKF_NNZ_MAX) return LKF_E_ARG;
+    if (!kf || !F || !Q) return LKF_E_ARG;   /* (F's entries: split_F) */
     CALL_N(st =, predict_n, kf->n, kf, F, Q, u);
     return st;
 }
@@ -907,7 +907,7 @@ LKF_INLINE unsigned rts_gain(lkf_rts_t *ws, int n, int nr)
 /* x_s, P_s of the lane's step from those of the next step (in ws).  Of the
  * symmetric P_p, P_s1, P_s and D only the upper triangles are formed and
  * read (D[i][m] for m < i as D[m][i]). */
-LKF_INLINE void rts_recursion(lkf_rts_t *ws, lkf_rts_lane_t *g, int n, int nr)
+LKF_INLINE void rts_recursion(lkf_rts_t *ws, lkf_rts_lane_t *g, int nr)
 {
     double (*D)[W] = ws->D;
     double (*E)[W] = g->U;               /* (U is free after the gain) */
@@ -915,7 +915,6 @@ LKF_INLINE void rts_recursion(lkf_rts_t *ws, lkf_rts_lane_t *g, int n, int nr)
     double dx[W];
     vrow xs;
     int i, m;
-    (void)n;
     /* D = P_s1 - P_p */
     UNROLL for (i = 0; i < nr; i++) vst(D[i], vsub(vld(ws->Ps[i]), vld(g->Pp[i])));
     /* x_s = x_f + sum_m dx_m C'[m] */
@@ -1008,7 +1007,7 @@ LKF_INLINE lkf_status_t smooth_n(lkf_rts_t *ws, const lkf_storage_t *st,
         bad = rts_gain(ws, n, nr);
         for (j = 0; j < nl; j++) {
             if (bad & (1u << j)) return LKF_E_NOT_PD;
-            rts_recursion(ws, &g[j], n, nr);
+            rts_recursion(ws, &g[j], nr);
             /* Rewrite the record with the smoothed estimate; its user bytes
              * stay in place (and describe the transition into it). */
             pack_xp(g[j].recp, ws->xs, &ws->Ps[0][0], n);

@@ -142,13 +142,6 @@ typedef struct {
 lkf_status_t lkf_sparse_add(lkf_sparse_t *F, int row, int col, double v);
 lkf_status_t lkf_row_add(lkf_row_t *h, int idx, double v);
 
-/* F = diag(d) + N split for the kernels (lkf.c; inside lkf_rts_t). */
-typedef struct {
-    double d[LKF_NMAX];                  /* diagonal, duplicates summed */
-    int nc;                              /* off-diagonal entries */
-    uint8_t off[LKF_NNZ_MAX];            /* their indices in the lkf_sparse_t */
-} lkf_fsplit_t;
-
 /* Filter state. All fields may be read; change them only through lkf_*. */
 typedef struct {
     int n;                               /* state dimension, 1..LKF_NMAX */
@@ -206,6 +199,13 @@ typedef struct {
 typedef int (*lkf_transition_fn)(void *ctx, const uint8_t *user,
                                  lkf_sparse_t *F, double *Q, double *u);
 
+/* F = diag(d) + N split for the kernels (lkf.c; part of lkf_rts_t only). */
+typedef struct {
+    double d[LKF_NMAX];                  /* diagonal, duplicates summed */
+    int nc;                              /* off-diagonal entries */
+    uint8_t off[LKF_NNZ_MAX];            /* their indices in the lkf_sparse_t */
+} lkf_fsplit_t;
+
 /*
  * Lanes of the backward pass: the gain C_k = P_f(k) F' P_p(k+1)^-1 does not
  * depend on the smoothed estimates, so lkf_smooth computes it for
@@ -214,9 +214,9 @@ typedef int (*lkf_transition_fn)(void *ctx, const uint8_t *user,
  * multiply-adds; independent chains fill each other's latency), then runs
  * the smoothed recursion through them one by one.  Same operations per
  * step in the same order as one lane: the results do not depend on it.
- * 3: the fastest of 1..4 on an x86-64-v3 build (make bench-core, 1e6
- * epochs: 3 lanes smooth about 10 % faster than 2 and 25 % faster than 1;
- * 4 run out of registers).
+ * 3: the fastest of 1..4 on an x86-64-v3 build (1e6 epochs, memory
+ * backend, min of 8-10 runs: 3 lanes smooth in about 10 % less time than
+ * 2 and 20 % less than 1; 4 are no faster than 3).
  */
 #ifndef LKF_RTS_LANES
 #define LKF_RTS_LANES 3

@@ -257,7 +257,7 @@ static void sparse_predict_equals_dense_products(void **st)
 
 /* Every dimension 1..LKF_NMAX, Q in a heap block of exactly NPACK(n)
  * doubles (AddressSanitizer, in make test, fails any read past it): the
- * sparse P F P' + Q equals the dense products and is exactly symmetric. */
+ * sparse F P F' + Q equals the dense products and is exactly symmetric. */
 static void sparse_predict_equals_dense_products_for_every_dimension(void **st)
 {
     int n, i, j, k;
