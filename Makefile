@@ -59,9 +59,9 @@ help:
 
 # `make deps`: Debian packages (only the missing ones) and the project .venv.
 deps: $(BUILD)/.deps-apt $(VENV)/.stamp
-$(BUILD)/.deps-apt: tools/deps-apt.sh
+$(BUILD)/.deps-apt: scripts/deps-apt.sh
 	@mkdir -p $(BUILD)
-	bash tools/deps-apt.sh
+	bash scripts/deps-apt.sh
 	@touch $@
 $(VENV)/.stamp: requirements.txt
 	test -x $(VENV)/bin/python || python3 -m venv $(VENV)

@@ -12,7 +12,7 @@ $(LCMGEN_STAMP): $(LCM_TYPES) $(VENV)/.stamp
 	@rm -rf $(LCMGEN_DIR); mkdir -p $(LCMGEN_C) $(LCMGEN_PY)
 	$(LCM_GEN) -c --c-no-pubsub --c-cpath $(LCMGEN_C) --c-hpath $(LCMGEN_C) \
 	    --cinclude "" $(LCM_TYPES)
-	$(LCM_GEN) -p --ppath $(LCMGEN_PY) $(LCM_TYPES)
+	$(LCM_GEN) -p --python-no-init --ppath $(LCMGEN_PY) $(LCM_TYPES)
 	@touch $@
 
 lcmgen: $(LCMGEN_STAMP)

@@ -1,5 +1,6 @@
-# CAN and serial loggers/replayers (issue 6): tools/aidnav_{can2lcm,lcm2can,
-# serial2lcm,fixcombine}.py, DBC in fixtures/can, docs in docs/CAN-SERIAL.md.
+# CAN and serial loggers/replayers (issue 6): python/aidnav/can/ (can2lcm, lcm2can)
+# and python/aidnav/serial/ (serial2lcm, fixcombine); the DBC is package data of
+# aidnav.can; docs in docs/CAN-SERIAL.md.
 PY_TOOLS += can2lcm lcm2can serial2lcm fixcombine
 
 CANSERIAL_TESTS := $(wildcard tests/python/test_canserial*.py)

@@ -35,7 +35,7 @@ cross: deps
 	  $(CROSS_CC) $(CROSS_FLAGS) -c $$s -o $(BUILD)/cross/$$(basename $${s%.c}).o || exit 1; \
 	done
 	@arm-none-eabi-ar rcs $(BUILD)/cross/libaidnav-m7.a $(BUILD)/cross/*.o
-	@bash tools/cross-report.sh $(BUILD)/cross
+	@bash scripts/cross-report.sh $(BUILD)/cross
 
 HELP_LINES += "make~check-nomalloc~~fail~if~build/libaidnav.a~references~malloc/calloc/realloc/free"
 HELP_LINES += "make~cross~~~~~~~~~~~Cortex-M7~build~of~the~core:~text/data/bss,~worst~stack~frame"

@@ -8,7 +8,7 @@
 .PHONY: test-faults
 test-faults: $(BUILD)/bin/aidnav-smooth $(BUILD)/bin/aidnav-sim $(LCMGEN_STAMP)
 	@mkdir -p $(RESULTS)
-	PYTHONPATH="$(CURDIR)/$(LCMGEN_PY):$(CURDIR)/tools:$(CURDIR)/tests/python" \
+	PYTHONPATH="$(PYTHONPATH_TOOLS):$(CURDIR)/tests/python" \
 	AIDNAV_BIN="$(CURDIR)/$(BUILD)/bin" AIDNAV_BUILD="$(CURDIR)/$(BUILD)" \
 	$(PY) -m pytest -q tests/python/test_faults.py --junitxml=$(RESULTS)/test-faults.xml
 

@@ -1,5 +1,5 @@
 # Fuzzing in the tree (issue 11): C targets built with clang + libFuzzer
-# (tools/deps-apt.sh installs clang and libclang-rt-dev), Python targets with
+# (scripts/deps-apt.sh installs clang and libclang-rt-dev), Python targets with
 # atheris (pinned in requirements.txt).  Harnesses and their invariants:
 # tests/fuzz/*.c, tests/fuzz/*.py; seed corpora are made from fixtures/ at
 # build time (tests/fuzz/make_seeds.py -> build/fuzz/corpus/<target>/);
@@ -23,18 +23,18 @@ FUZZ_C_TARGETS  := lcmlog merge config navd
 FUZZ_PY_TARGETS := serial can
 FUZZ_TARGETS  ?= $(FUZZ_C_TARGETS) $(FUZZ_PY_TARGETS)
 FUZZ_SEEDS_STAMP := $(FUZZ_DIR)/.seeds
-FUZZ_INC      = -D_GNU_SOURCE -Ilib -Itools -Itests/fuzz -I$(LCMGEN_C) -I$(LCM_WHEEL_INC) \
+FUZZ_INC      = -D_GNU_SOURCE -Ilib -Isrc/common -Isrc/navd -Itests/fuzz -I$(LCMGEN_C) -I$(LCM_WHEEL_INC) \
                 -DFUZZ_SEEDS='"$(CURDIR)/$(FUZZ_DIR)/seeds"'
 FUZZ_CFLAGS   = -std=gnu11 -O1 -g -fno-omit-frame-pointer \
                 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined $(FUZZ_INC)
 FUZZ_REPLAY_CFLAGS = -std=gnu11 -O1 -g -Wall -Wextra $(SAN_FLAGS) $(FUZZ_INC)
 FUZZ_LCMGEN_C = $(patsubst %,$(LCMGEN_C)/aidnav_%.c,attitude_t depth_t dvl_t heading_t position_fix_t)
-FUZZ_HDRS     := tests/fuzz/fuzz_common.h $(wildcard tools/*.h) $(wildcard lib/*.h)
+FUZZ_HDRS     := tests/fuzz/fuzz_common.h $(wildcard src/*/*.h) $(wildcard lib/*.h)
 # The sources each target links (beside its harness tests/fuzz/fuzz_<t>.c).
-FUZZ_SRC_lcmlog := tools/lcmlog.c
-FUZZ_SRC_merge  := tools/lcmlog.c tools/smooth_merge.c tools/smooth_decode.c tools/utime_judge.c
-FUZZ_SRC_config := tools/smooth_config.c
-FUZZ_SRC_navd   := tools/lcmlog.c tools/navd_core.c tools/smooth_decode.c tools/smooth_merge.c tools/utime_judge.c
+FUZZ_SRC_lcmlog := src/common/lcmlog.c
+FUZZ_SRC_merge  := src/common/lcmlog.c src/common/smooth_merge.c src/common/smooth_decode.c src/common/utime_judge.c
+FUZZ_SRC_config := src/common/smooth_config.c
+FUZZ_SRC_navd   := src/common/lcmlog.c src/navd/navd_core.c src/common/smooth_decode.c src/common/smooth_merge.c src/common/utime_judge.c
 FUZZ_LCMGEN_merge := yes
 FUZZ_LCMGEN_navd  := yes
 FUZZ_LIBS_config := -linih
@@ -80,7 +80,7 @@ $(FUZZ_SEEDS_STAMP): tests/fuzz/make_seeds.py $(wildcard fixtures/*/*) $(BUILD)/
 	PYTHONPATH="$(PYTHONPATH_TOOLS)" $(PY) tests/fuzz/make_seeds.py --out $(FUZZ_DIR) --bin $(BUILD)/bin
 	@touch $@
 
-FUZZ_PY_ENV = PYTHONPATH="$(PYTHONPATH_TOOLS):$(CURDIR)/tests/fuzz" FUZZ_DBC="$(CURDIR)/fixtures/can/aidnav_vehicle.dbc"
+FUZZ_PY_ENV = PYTHONPATH="$(PYTHONPATH_TOOLS):$(CURDIR)/tests/fuzz" FUZZ_DBC="$(CURDIR)/python/aidnav/can/aidnav_vehicle.dbc"
 
 .PHONY: fuzz fuzz-build test-fuzz-replay
 fuzz-build: $(patsubst %,$(FUZZ_DIR)/bin/fuzz-%,$(filter $(FUZZ_C_TARGETS),$(FUZZ_TARGETS))) $(FUZZ_SEEDS_STAMP)

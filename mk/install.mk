@@ -67,7 +67,7 @@ uninstall:
 .PHONY: test-install
 test-install: $(BUILD)/bin/aidnav-smooth $(BUILD)/bin/aidnav-navd $(LCMGEN_STAMP)
 	@mkdir -p $(RESULTS)
-	PYTHONPATH="$(CURDIR)/$(LCMGEN_PY):$(CURDIR)/tools:$(CURDIR)/tests/python" \
+	PYTHONPATH="$(PYTHONPATH_TOOLS):$(CURDIR)/tests/python" \
 	AIDNAV_ROOT="$(CURDIR)" \
 	$(PY) -m pytest -q tests/python/test_install.py --junitxml=$(RESULTS)/test-install.xml
 

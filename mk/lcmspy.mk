@@ -4,7 +4,7 @@
 # `make lcm-spy` starts the wheel's lcm-spy with the jar on CLASSPATH, so it
 # names and decodes every aidnav channel.  lcm-spy needs a display (X11) and
 # listens on LCM_DEFAULT_URL (or LCM_SPY_ARGS="--lcm-url=URL").  Needs a JDK
-# (javac, jar; tools/deps-apt.sh).  The jar is checked against the Python
+# (javac, jar; scripts/deps-apt.sh).  The jar is checked against the Python
 # types' fingerprints in tests/python/test_canserial_lcmspy.py.
 #
 # Recursive (=) on purpose: the wheel's folder exists only after `make deps`

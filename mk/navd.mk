@@ -1,22 +1,22 @@
 # aidnav-navd: the onboard real-time navigator and its hardware-in-the-loop
-# replay test (issue 5).  tools/aidnav_navd.c (LCM binding), tools/navd_core.c
-# (ring, fixed lag, extrapolation, records, checkpoint), tools/navd*.h; the
+# replay test (issue 5).  src/navd/aidnav_navd.c (LCM binding), src/navd/navd_core.c
+# (ring, fixed lag, extrapolation, records, checkpoint), src/navd/navd.h; the
 # decoding and configuration objects of aidnav-smooth are linked, not copied.
 # Tests: tests/python/test_navd.py; docs/NAVD.md.
 
 NAVD_DIR := $(BUILD)/navd
-NAVD_CFLAGS = $(SMOOTH_CFLAGS)
+NAVD_CFLAGS = $(SMOOTH_CFLAGS) -Isrc/navd
 # (fragments are read in name order: mk/smooth.mk comes later, so its paths
 # are spelled out here for the prerequisites)
 NAVD_SMOOTH := $(BUILD)/smooth
-NAVD_HDRS := tools/navd.h tools/navd_records.h tools/lcmlog.h tools/smooth.h \
-    tools/smooth_decode.h tools/utime_judge.h $(wildcard lib/*.h)
+NAVD_HDRS := src/navd/navd.h src/common/navd_records.h src/common/lcmlog.h src/common/smooth.h \
+    src/common/smooth_decode.h src/common/utime_judge.h $(wildcard lib/*.h)
 NAVD_OBJS := $(NAVD_DIR)/navd_core.o $(NAVD_DIR)/aidnav_navd.o
 NAVD_LINK := $(patsubst %,$(NAVD_SMOOTH)/%.o,smooth_config smooth_decode utime_judge smooth_merge lcmlog) \
     $(patsubst %,$(NAVD_SMOOTH)/lcmgen/aidnav_%.o,attitude_t depth_t dvl_t heading_t nav_t \
     position_fix_t navd_status_t)
 
-$(NAVD_DIR)/%.o: tools/%.c $(NAVD_HDRS) $(LCMGEN_STAMP)
+$(NAVD_DIR)/%.o: src/navd/%.c $(NAVD_HDRS) $(LCMGEN_STAMP)
 	@mkdir -p $(@D)
 	$(CC) $(NAVD_CFLAGS) -c $< -o $@
 
@@ -26,7 +26,7 @@ $(BUILD)/bin/aidnav-navd: $(NAVD_OBJS) $(NAVD_LINK) $(BUILD)/libaidnav.a
 
 BINS += $(BUILD)/bin/aidnav-navd
 
-NAVD_ENV = PYTHONPATH="$(CURDIR)/$(LCMGEN_PY):$(CURDIR)/tools:$(CURDIR)/tests/python" \
+NAVD_ENV = PYTHONPATH="$(PYTHONPATH_TOOLS):$(CURDIR)/tests/python" \
 	AIDNAV_BIN="$(CURDIR)/$(BUILD)/bin" \
 	AIDNAV_LCM_BIN="$$($(PY) -c 'import lcm, os; print(os.path.realpath(lcm.LCM_BIN_DIR))' 2>/dev/null)"
 

@@ -14,10 +14,10 @@ OSMOOTH_FROM := $(BUILD)/smooth
 OSMOOTH_LINK := $(patsubst %,$(OSMOOTH_FROM)/%.o,lcmlog smooth_config smooth_decode utime_judge smooth_merge) \
     $(patsubst %,$(OSMOOTH_FROM)/lcmgen/aidnav_%.o,attitude_t depth_t dvl_t heading_t nav_t position_fix_t)
 OSMOOTH_OBJS := $(OSMOOTH_DIR)/aidnav_smooth_oracle.o $(OSMOOTH_DIR)/nav7_oracle.o
-OSMOOTH_HDRS := tests/oracle/nav7_oracle.hpp lib/aidnav.h lib/nav7.h lib/lkf.h tools/smooth.h \
-    tools/lcmlog.h tools/smooth_decode.h tools/utime_judge.h
+OSMOOTH_HDRS := tests/oracle/nav7_oracle.hpp lib/aidnav.h lib/nav7.h lib/lkf.h src/common/smooth.h \
+    src/common/lcmlog.h src/common/smooth_decode.h src/common/utime_judge.h
 # A tool build: optimised, no EIGEN_RUNTIME_NO_MALLOC guard, no asserts.
-OSMOOTH_CXXFLAGS = -std=c++17 -O2 -DNDEBUG -g -Wall -Wextra -Ilib -Itools -I$(LCMGEN_C) \
+OSMOOTH_CXXFLAGS = -std=c++17 -O2 -DNDEBUG -g -Wall -Wextra -Ilib -Isrc/common -Isrc/smooth -I$(LCMGEN_C) \
     -isystem $(LCM_WHEEL_INC) -isystem /usr/include/eigen3
 
 $(OSMOOTH_DIR)/%.o: tests/oracle/%.cpp $(OSMOOTH_HDRS) $(LCMGEN_STAMP)
@@ -36,7 +36,7 @@ BINS += $(BUILD)/bin/aidnav-smooth-oracle
 test-smooth-oracle: $(BUILD)/bin/aidnav-smooth-oracle $(BUILD)/bin/aidnav-smooth $(BUILD)/bin/aidnav-sim \
     $(BUILD)/bin/aidnav-montecarlo $(LCMGEN_STAMP)
 	@mkdir -p $(RESULTS)
-	PYTHONPATH="$(CURDIR)/$(LCMGEN_PY):$(CURDIR)/tools:$(CURDIR)/tests/python" \
+	PYTHONPATH="$(PYTHONPATH_TOOLS):$(CURDIR)/tests/python" \
 	AIDNAV_BIN="$(CURDIR)/$(BUILD)/bin" \
 	$(PY) -m pytest -q -p no:cacheprovider tests/python/test_smooth_oracle.py \
 	    --junitxml=$(RESULTS)/test-smooth-oracle.xml

@@ -1,6 +1,6 @@
 # aidnav-report (the paper's Figs 4-7, error plots, summary.json/.md),
 # aidnav-montecarlo (consistency over seeds) and `make demo` (issue 4, parts 2-4).
-# tools/aidnav_report.py, tools/aidnav_montecarlo.py, tools/aidnav_navlog.py;
+# python/aidnav/report/cli.py, python/aidnav/report/montecarlo.py, python/aidnav/report/navlog.py;
 # tests in tests/python/test_report.py.
 PY_TOOLS += report montecarlo
 

@@ -1,10 +1,10 @@
-# aidnav-sim: the mission simulator (tools/aidnav_sim.py + tools/aidnav_simcore.py).
+# aidnav-sim: the mission simulator (python/aidnav/sim/cli.py + python/aidnav/sim/core.py).
 PY_TOOLS += sim
 TEST_SUITES += test-sim
 
 test-sim: $(LCMGEN_STAMP) $(BUILD)/bin/aidnav-sim
 	@mkdir -p $(RESULTS)
-	PYTHONPATH="$(CURDIR)/$(LCMGEN_PY):$(CURDIR)/tools" AIDNAV_BIN="$(CURDIR)/$(BUILD)/bin" \
+	PYTHONPATH="$(PYTHONPATH_TOOLS)" AIDNAV_BIN="$(CURDIR)/$(BUILD)/bin" \
 	    $(PY) -m pytest -q tests/python/test_sim.py --junitxml=$(RESULTS)/test-sim.xml
 
 .PHONY: test-sim

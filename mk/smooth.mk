@@ -1,6 +1,6 @@
 # aidnav-smooth: post-mission smoothing of recorded LCM logs (issue 3).
-# tools/lcmlog.[ch] (streaming resynchronising log reader), tools/smooth_*.c,
-# tools/aidnav_smooth.c; tests in tests/python/test_smooth.py and
+# src/common/lcmlog.[ch] (streaming resynchronising log reader), src/common/smooth_*.c, src/smooth/smooth_export.c,
+# src/smooth/aidnav_smooth.c; tests in tests/python/test_smooth.py and
 # tests/c/test_lcmlog.c; fixtures in fixtures/mission-small/.
 
 SMOOTH_DIR     := $(BUILD)/smooth
@@ -15,19 +15,24 @@ LCM_WHEEL_INC   = $(LCM_WHEEL)/include
 LCM_WHEEL_LIB   = $(LCM_WHEEL)/lib/liblcm.a
 LCM_WHEEL_LDLIBS = $(LCM_WHEEL_LIB) -l:libglib-2.0.so.0 -lpthread
 
-SMOOTH_CFLAGS   = $(TOOL_CFLAGS) -D_GNU_SOURCE -Itools -I$(LCMGEN_C) -I$(LCM_WHEEL_INC)
+SMOOTH_CFLAGS   = $(TOOL_CFLAGS) -D_GNU_SOURCE -Isrc/common -Isrc/smooth -I$(LCMGEN_C) -I$(LCM_WHEEL_INC)
 # lcm-gen's C output warns under strict flags: its own relaxed flags.
 LCMGEN_CFLAGS   = -std=gnu11 -O2 -g $(PREFIX_MAP) -w -I$(LCMGEN_C) -I$(LCM_WHEEL_INC)
 
 SMOOTH_LCMGEN_OBJS := $(patsubst %,$(SMOOTH_DIR)/lcmgen/aidnav_%.o,attitude_t depth_t dvl_t heading_t nav_t position_fix_t)
 SMOOTH_OBJS := $(patsubst %,$(SMOOTH_DIR)/%.o,lcmlog smooth_config smooth_decode utime_judge smooth_merge smooth_export aidnav_smooth)
-SMOOTH_HDRS := tools/lcmlog.h tools/smooth.h tools/smooth_decode.h tools/utime_judge.h $(wildcard lib/*.h)
+SMOOTH_HDRS := src/common/lcmlog.h src/common/smooth.h src/common/smooth_decode.h src/common/utime_judge.h $(wildcard lib/*.h)
 
 $(SMOOTH_DIR)/lcmgen/%.o: $(LCMGEN_STAMP)
 	@mkdir -p $(@D)
 	$(CC) $(LCMGEN_CFLAGS) -c $(LCMGEN_C)/$*.c -o $@
 
-$(SMOOTH_DIR)/%.o: tools/%.c $(SMOOTH_HDRS) $(LCMGEN_STAMP)
+# src/common/ (shared with navd) and src/smooth/ compile alike.
+$(SMOOTH_DIR)/%.o: src/common/%.c $(SMOOTH_HDRS) $(LCMGEN_STAMP)
+	@mkdir -p $(@D)
+	$(CC) $(SMOOTH_CFLAGS) -c $< -o $@
+
+$(SMOOTH_DIR)/%.o: src/smooth/%.c $(SMOOTH_HDRS) $(LCMGEN_STAMP)
 	@mkdir -p $(@D)
 	$(CC) $(SMOOTH_CFLAGS) -c $< -o $@
 
@@ -43,9 +48,9 @@ $(BUILD)/tests/aidnav-lcmdump: tests/c/lcmdump.c $(SMOOTH_DIR)/lcmlog.o $(SMOOTH
 	$(CC) $(SMOOTH_CFLAGS) $^ -o $@
 
 # C unit test of the reader (cmocka), with the sanitizers.
-$(BUILD)/tests/test_lcmlog: tests/c/test_lcmlog.c tools/lcmlog.c tools/lcmlog.h
+$(BUILD)/tests/test_lcmlog: tests/c/test_lcmlog.c src/common/lcmlog.c src/common/lcmlog.h
 	@mkdir -p $(@D)
-	$(CC) $(TEST_CFLAGS) $(SAN_FLAGS) -D_GNU_SOURCE -Itools tests/c/test_lcmlog.c tools/lcmlog.c -o $@ -lcmocka
+	$(CC) $(TEST_CFLAGS) $(SAN_FLAGS) -D_GNU_SOURCE -Isrc/common tests/c/test_lcmlog.c src/common/lcmlog.c -o $@ -lcmocka
 
 .PHONY: test-lcmlog test-utime-judge test-smooth bench-smooth
 test-lcmlog: $(BUILD)/tests/test_lcmlog
@@ -53,9 +58,9 @@ test-lcmlog: $(BUILD)/tests/test_lcmlog
 
 # C unit test of the time-stamp judge shared by the merge and navd (cmocka),
 # with the sanitizers (UBSan: the saturated utime arithmetic).
-$(BUILD)/tests/test_utime_judge: tests/c/test_utime_judge.c tools/utime_judge.c tools/utime_judge.h
+$(BUILD)/tests/test_utime_judge: tests/c/test_utime_judge.c src/common/utime_judge.c src/common/utime_judge.h
 	@mkdir -p $(@D)
-	$(CC) $(TEST_CFLAGS) $(SAN_FLAGS) -Itools tests/c/test_utime_judge.c tools/utime_judge.c -o $@ -lcmocka
+	$(CC) $(TEST_CFLAGS) $(SAN_FLAGS) -Isrc/common tests/c/test_utime_judge.c src/common/utime_judge.c -o $@ -lcmocka
 
 test-utime-judge: $(BUILD)/tests/test_utime_judge
 	@tests/run_suite.sh test-utime-judge $(BUILD)/tests/test_utime_judge
@@ -64,7 +69,7 @@ test-utime-judge: $(BUILD)/tests/test_utime_judge
 # every other input is written by the tests themselves.
 test-smooth: $(BUILD)/bin/aidnav-smooth $(BUILD)/tests/aidnav-lcmdump $(BUILD)/bin/aidnav-sim $(LCMGEN_STAMP)
 	@mkdir -p $(RESULTS)
-	PYTHONPATH="$(CURDIR)/$(LCMGEN_PY):$(CURDIR)/tools:$(CURDIR)/tests/python" \
+	PYTHONPATH="$(PYTHONPATH_TOOLS):$(CURDIR)/tests/python" \
 	AIDNAV_BIN="$(CURDIR)/$(BUILD)/bin" AIDNAV_LCMDUMP="$(CURDIR)/$(BUILD)/tests/aidnav-lcmdump" \
 	AIDNAV_LCM_BIN="$$($(PY) -c 'import lcm; print(lcm.LCM_BIN_DIR)' 2>/dev/null)" \
 	$(PY) -m pytest -q tests/python/test_smooth.py tests/python/test_smooth_verdict.py tests/python/test_smooth_harden.py \
@@ -77,7 +82,7 @@ TEST_SUITES += test-lcmlog test-utime-judge test-smooth
 # end-to-end aidnav-smooth; build/bench/smooth.json.
 bench-smooth: $(BUILD)/bin/aidnav-smooth $(BUILD)/bin/aidnav-sim $(BUILD)/bench/maxrss
 	@mkdir -p $(BUILD)/bench
-	PYTHONPATH="$(CURDIR)/$(LCMGEN_PY):$(CURDIR)/tools" \
+	PYTHONPATH="$(PYTHONPATH_TOOLS)" \
 	$(PY) tests/python/bench_smooth.py --bin $(BUILD)/bin --work $(BUILD)/bench/smooth-work \
 	    --out $(BUILD)/bench/smooth.json --maxrss $(BUILD)/bench/maxrss
 

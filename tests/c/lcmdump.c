@@ -1,5 +1,5 @@
 /*
- * lcmdump — test helper: read an LCM log with tools/lcmlog.c and print every
+ * lcmdump — test helper: read an LCM log with src/common/lcmlog.c and print every
  * event decoded with the lcm-gen C code, one line each, for the Python tests
  * (round trip Python-encoded -> C-decoded, reader offsets).
  *

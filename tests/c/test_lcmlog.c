@@ -1,5 +1,5 @@
 /*
- * test_lcmlog.c — unit tests of the streaming LCM log reader (tools/lcmlog.c):
+ * test_lcmlog.c — unit tests of the streaming LCM log reader (src/common/lcmlog.c):
  * good events, garbage, corrupt lengths, truncation, caller rejection, large
  * events and buffer boundaries.  Logs are built in memory and written to a
  * temporary file.

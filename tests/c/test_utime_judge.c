@@ -1,5 +1,5 @@
 /*
- * test_utime_judge.c — unit tests of the time-stamp judge (tools/utime_judge.c)
+ * test_utime_judge.c — unit tests of the time-stamp judge (src/common/utime_judge.c)
  * on synthetic streams shaped like the simulator's vehicle log (ATTITUDE
  * 50 Hz, HEADING 10 Hz, DVL 5 Hz, DEPTH 1 Hz, POSITION_FIX 1 Hz logged 3 s
  * after its utime): clean, one bad stamp, bad first stamps, bursts, real

@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Fuzz target: the CAN side of aidnav-can2lcm — the dump reader that
-resynchronises (tools/aidnav_canio.py read_dump), the DBC decoder and the
-multi-frame assembler (tools/aidnav_canbus.py), the converter
-(tools/aidnav_can2lcm.py Converter).
+resynchronises (aidnav.can.dumpio read_dump), the DBC decoder and the
+multi-frame assembler (python/aidnav/can/codec.py), the converter
+(python/aidnav/can/can2lcm.py Converter).
 
 Input, byte 0 picks the dump format (.log candump -L, .asc, .csv, .trc);
 the rest is the dump's text.  Seeds: aidnav-lcm2can dumps of a slice of
@@ -28,11 +28,11 @@ BUS = []
 
 def _imports(_):
     import aidnav
-    import aidnav_can2lcm
-    import aidnav_canbus
-    import aidnav_canio
+    from aidnav.can import can2lcm
+    from aidnav.can import codec
+    from aidnav.can import dumpio
     import lcm
-    M.update(aidnav=aidnav, c2l=aidnav_can2lcm, bus=aidnav_canbus, io=aidnav_canio, lcm=lcm)
+    M.update(aidnav=aidnav, c2l=can2lcm, bus=codec, io=dumpio, lcm=lcm)
 
 
 def test_one(data):

@@ -1,5 +1,5 @@
 /*
- * fuzz_config.c — aidnav-smooth's INI configuration (tools/smooth_config.c,
+ * fuzz_config.c — aidnav-smooth's INI configuration (src/common/smooth_config.c,
  * inih) on arbitrary text.
  *
  * Invariants:

@@ -1,5 +1,5 @@
 /*
- * fuzz_lcmlog.c — the LCM log reader (tools/lcmlog.c) on damaged logs.
+ * fuzz_lcmlog.c — the LCM log reader (src/common/lcmlog.c) on damaged logs.
  *
  * Input, first byte (mode):
  *   bit 0 = 0: the rest of the input is the log, as it is;

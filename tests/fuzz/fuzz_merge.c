@@ -1,5 +1,5 @@
 /*
- * fuzz_merge.c — merge + decode (tools/smooth_merge.c, smooth_decode.c,
+ * fuzz_merge.c — merge + decode (src/common/smooth_merge.c, smooth_decode.c,
  * the lcm-gen decoders, the reader) on two arbitrary logs.
  *
  * Input: u32 little-endian n, then the first log (n mod the rest bytes),

@@ -1,8 +1,8 @@
 /*
  * fuzz_navd.c — navd's message handling: every event of an arbitrary LCM
  * log goes through the decoding aidnav-navd's on_message does
- * (tools/aidnav_navd.c: fingerprint, fixed size, smooth_decode, the max-jump
- * refusal, now = newest message utime) into tools/navd_core.c (navd_push,
+ * (src/navd/aidnav_navd.c: fingerprint, fixed size, smooth_decode, the max-jump
+ * refusal, now = newest message utime) into src/navd/navd_core.c (navd_push,
  * navd_advance, navd_solution_at on the output grid), then navd_close.
  * on_message itself is static and bound to LCM (lcm_recv_buf_t, publish),
  * so its few lines of decoding are restated here; everything after them is
@@ -17,7 +17,7 @@
  *  - when nothing was dropped late and the ring never overflowed, the lagged
  *    epochs are bit for bit those of a reference navigator fed the same
  *    samples sorted by (utime, kind, arrival) (the forward pass of
- *    aidnav-smooth: tools/navd_core.c's header), and refuse as many samples.
+ *    aidnav-smooth: src/navd/navd_core.c's header), and refuse as many samples.
  */
 #include <inttypes.h>
 #include <math.h>

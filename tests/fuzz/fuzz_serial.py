@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""Fuzz target: the serial telegram parsers (tools/aidnav_parsers.py) and
-aidnav-serial2lcm's dump reader and conversion (tools/aidnav_serial2lcm.py).
+"""Fuzz target: the serial telegram parsers (python/aidnav/serial/parsers.py) and
+aidnav-serial2lcm's dump reader and conversion (python/aidnav/serial/serial2lcm.py).
 
 Input, byte 0: 0 = one text record (parse_text, with and without checksum
 requirement), 1 = one binary record (parse_binary), 2 = a whole dump file
@@ -27,9 +27,9 @@ TMP = tempfile.mkdtemp(prefix="fuzz-serial-")
 
 def _imports(_):
     global P, S2L
-    import aidnav_parsers
-    import aidnav_serial2lcm
-    P, S2L = aidnav_parsers, aidnav_serial2lcm
+    from aidnav.serial import parsers
+    from aidnav.serial import serial2lcm
+    P, S2L = parsers, serial2lcm
 
 
 def check_rec(r):

@@ -1,6 +1,6 @@
 /*
  * aidnav-smooth-oracle — aidnav-smooth on the second core: the same LCM logs,
- * read, merged and configured by the same code (tools/lcmlog.c,
+ * read, merged and configured by the same code (src/common/lcmlog.c,
  * smooth_merge.c, smooth_decode.c, smooth_config.c, linked, not copied),
  * but the samples go to the independent C++/Eigen oracle of the filter and
  * RTS smoother (tests/oracle/nav7_oracle.hpp) instead of the C core.

@@ -5,9 +5,9 @@ import sys
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 BIN = os.path.join(REPO, "build", "bin")
-DBC = os.path.join(REPO, "fixtures", "can", "aidnav_vehicle.dbc")
+DBC = os.path.join(REPO, "python", "aidnav", "can", "aidnav_vehicle.dbc")
 FIX_SERIAL = os.path.join(REPO, "fixtures", "serial")
-for p in (os.path.join(REPO, "build", "lcmgen", "python"), os.path.join(REPO, "tools")):
+for p in (os.path.join(REPO, "build", "lcmgen", "python"), os.path.join(REPO, "python")):
     if p not in sys.path:
         sys.path.insert(0, p)
 

@@ -17,8 +17,8 @@ import pytest
 from canserial_util import BIN, DBC, REPO, decode, read_events, tool
 
 import aidnav
-import aidnav_canio
-from aidnav_canbus import VehicleBus, TimeSignal
+from aidnav.can import dumpio
+from aidnav.can.codec import VehicleBus, TimeSignal
 
 FORMATS = ["log", "asc", "blf", "trc", "csv"]
 T0 = 1_700_000_000_000_000  # us
@@ -70,7 +70,7 @@ def encode_frames(samples, latency_us=7_000):
 
 def write(frames, path):
     # aidnav's writer: python-can's own ASCWriter misplaces sub-second start times
-    with aidnav_canio.open_writer(path) as lg:
+    with dumpio.open_writer(path) as lg:
         for f in frames:
             lg.on_message_received(f)
 
@@ -307,7 +307,7 @@ def test_usage_errors_exit_2_and_missing_input_exits_1(tmp_path):
 
 def test_lcm2can_playback_is_paced_by_bus_time_and_keeps_long_gaps(tmp_path):
     # in-process virtual bus: play at speed 20 and check the arrival spacing
-    import aidnav_lcm2can
+    from aidnav.can import lcm2can
     vb = VehicleBus(DBC)
     src = tmp_path / "s.lcmlog"
     log = lcm.EventLog(str(src), "w", overwrite=True)
@@ -316,14 +316,14 @@ def test_lcm2can_playback_is_paced_by_bus_time_and_keeps_long_gaps(tmp_path):
         h = aidnav.heading_t(); h.utime = T0 + t; h.heading_rad = 1.0
         log.write_event(T0 + t, "HEADING", h.encode())
     log.close()
-    frames = aidnav_lcm2can.frames_from_log(str(src), vb)
+    frames = lcm2can.frames_from_log(str(src), vb)
     rx = can.Bus(interface="virtual", channel="pace-test")
     tx = can.Bus(interface="virtual", channel="pace-test")
     arrivals = []
     th = threading.Thread(target=lambda: arrivals.extend(
         time.monotonic() for _ in range(len(frames)) if rx.recv(timeout=10) is not None))
     th.start()
-    aidnav_lcm2can.play(frames, tx, speed=20.0, stop=[])
+    lcm2can.play(frames, tx, speed=20.0, stop=[])
     th.join()
     rx.shutdown(); tx.shutdown()
     assert len(arrivals) == 5

@@ -13,7 +13,7 @@ import pytest
 from canserial_util import BIN, REPO, decode, read_events, tool
 
 import aidnav
-import aidnav_parsers as P
+from aidnav.serial import parsers as P
 
 LAT, LON = 59.25, 5.60
 T0 = 1_780_300_800_000_000

@@ -19,10 +19,10 @@ import pytest
 from canserial_util import BIN, decode, read_events, tool
 
 import aidnav
-import aidnav_canio
-import aidnav_dumps
-import aidnav_lcm2can
-import aidnav_parsers as P
+pass
+from aidnav.sim import dumps
+from aidnav.can import lcm2can
+from aidnav.serial import parsers as P
 
 LAT, LON = 59.25, 5.60
 T0 = 1_780_300_800_000_000          # 2026-06-01 08:00:00 UTC
@@ -41,7 +41,7 @@ T0 = 1_780_300_800_000_000          # 2026-06-01 08:00:00 UTC
 def test_nmea_time_is_rounded_as_a_whole_and_reads_back_with_pynmea2(utime_s, want):
     dt = datetime.datetime.fromisoformat(utime_s).replace(tzinfo=datetime.timezone.utc)
     utime = int(dt.timestamp()) * 1_000_000 + dt.microsecond
-    hms = aidnav_dumps._hms(utime)
+    hms = dumps._hms(utime)
     assert hms == want
     s = pynmea2.parse(P.nmea_sentence(f"GPGGA,{hms},5915.0000000,N,00536.0000000,E,2,10,0.7,0.0,M,0.0,M,1.0,0001"))
     rounded = dt + datetime.timedelta(microseconds=5_000 - (dt.microsecond + 5_000) % 10_000)
@@ -53,7 +53,7 @@ def test_nmea_time_is_rounded_as_a_whole_and_reads_back_with_pynmea2(utime_s, wa
 def _asc(tmp_path, t0):
     frames = [(t0 + k * 100_000, 0x110, False, bytes([k, 0, 0, 0, 0, 0, 0, 0])) for k in range(5)]
     path = str(tmp_path / "m.asc")
-    aidnav_lcm2can.write_dump(frames, path)
+    lcm2can.write_dump(frames, path)
     return frames, path
 
 
@@ -74,7 +74,7 @@ def test_asc_date_line_is_the_first_frame_not_the_time_of_writing(tmp_path):
 
 def test_asc_without_frames_is_still_a_valid_file(tmp_path):
     path = str(tmp_path / "e.asc")
-    aidnav_lcm2can.write_dump([], path)
+    lcm2can.write_dump([], path)
     text = open(path).read().splitlines()
     assert text[0].startswith("date ") and text[1] == "base hex  timestamps absolute"
     assert list(can.ASCReader(path)) == []
@@ -92,7 +92,7 @@ def _de_locale(tmp_path):
     return str(loc) if (loc / "de_DE").exists() else None
 
 
-@pytest.mark.skipif(not shutil.which("asc2log"), reason="can-utils not installed (tools/deps-apt.sh)")
+@pytest.mark.skipif(not shutil.which("asc2log"), reason="can-utils not installed (scripts/deps-apt.sh)")
 def test_asc2log_keeps_the_mission_date(tmp_path):
     t0 = 1_600_000_000_007_000           # September: the same month abbreviation in de_DE
     frames, path = _asc(tmp_path, t0)

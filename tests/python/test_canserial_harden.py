@@ -13,8 +13,8 @@ import pytest
 
 from canserial_util import BIN, DBC, FIX_SERIAL, REPO, read_events, tool
 
-import aidnav_dumps
-import aidnav_parsers as P
+from aidnav.sim import dumps
+from aidnav.serial import parsers as P
 
 SERIAL_DUMP = os.path.join(FIX_SERIAL, "vessel_vehicle.dump")
 SERIAL_INI = os.path.join(FIX_SERIAL, "vessel_vehicle.ini")
@@ -25,7 +25,7 @@ VESSEL = os.path.join(REPO, "fixtures", "mission-small", "vessel.lcmlog")
 @pytest.fixture(scope="module")
 def full_can_log(tmp_path_factory):
     d = tmp_path_factory.mktemp("can")
-    aidnav_dumps.write_can_dump(MISSION, str(d / "full.log"))
+    dumps.write_can_dump(MISSION, str(d / "full.log"))
     return d / "full.log"
 
 

@@ -18,7 +18,7 @@ from canserial_util import REPO
 import aidnav
 
 pytestmark = pytest.mark.skipif(not (shutil.which("javac") and shutil.which("java") and shutil.which("javap")),
-                                reason="no JDK (javac, java, javap): tools/deps-apt.sh installs one")
+                                reason="no JDK (javac, java, javap): scripts/deps-apt.sh installs one")
 
 JAR = os.path.join(REPO, "build", "java", "aidnav-lcmtypes.jar")
 TYPES = sorted(os.path.splitext(os.path.basename(p))[0] for p in glob.glob(os.path.join(REPO, "lcmtypes", "*.lcm")))

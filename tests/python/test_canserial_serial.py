@@ -11,8 +11,8 @@ import pytest
 from canserial_util import FIX_SERIAL, read_events, tool
 
 import aidnav
-import aidnav_parsers as P
-from aidnav_seawater import depth_from_pressure, pressure_from_depth
+from aidnav.serial import parsers as P
+from aidnav.seawater import depth_from_pressure, pressure_from_depth
 
 DUMP = os.path.join(FIX_SERIAL, "vessel_vehicle.dump")
 INI = os.path.join(FIX_SERIAL, "vessel_vehicle.ini")

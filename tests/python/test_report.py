@@ -1,4 +1,4 @@
-"""Tests of aidnav-report, aidnav-montecarlo and their helpers (tools/aidnav_navlog.py).
+"""Tests of aidnav-report, aidnav-montecarlo and their helpers (python/aidnav/report/navlog.py).
 
 Every log is made here, in temporary directories, by the real launchers
 (build/bin or $AIDNAV_BIN): aidnav-sim -> aidnav-smooth -> the tool.  The
@@ -24,10 +24,10 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 BIN = pathlib.Path(os.environ.get("AIDNAV_BIN", ROOT / "build" / "bin"))
-sys.path[:0] = [str(ROOT / "build" / "lcmgen" / "python"), str(ROOT / "tools")]
+sys.path[:0] = [str(ROOT / "python"), str(ROOT / "build" / "lcmgen" / "python")]
 
 import aidnav  # noqa: E402
-import aidnav_navlog as nl  # noqa: E402
+from aidnav.report import navlog as nl  # noqa: E402
 import lcm  # noqa: E402
 
 SEED = 1                 # the demo's seed
@@ -209,7 +209,7 @@ def test_computed_heading_drifts_with_the_true_gyro_error(paper):
     drift against the true heading must equal the integral of the true gyro
     error (earth rate compensated: an uncompensated earth rate would add
     Omega sin(59.25 deg) * 1600 s = 5.7 deg)."""
-    import aidnav_report as rep
+    from aidnav.report import cli as rep
     d, _ = paper
     m = rep.Mission([d / "mission.lcmlog", d / "vessel.lcmlog", d / "nav.lcmlog"], rep.read_config(None))
     t, g = m.psi_g

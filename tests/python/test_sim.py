@@ -1,4 +1,4 @@
-"""Tests of aidnav-sim (tools/aidnav_sim.py, tools/aidnav_simcore.py).
+"""Tests of aidnav-sim (python/aidnav/sim/cli.py, python/aidnav/sim/core.py).
 
 Every log is made here, in a temporary directory, by the real launcher
 (build/bin/aidnav-sim, or $AIDNAV_BIN).  Statistical checks use bounds derived
@@ -21,10 +21,10 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 BIN = pathlib.Path(os.environ.get("AIDNAV_BIN", ROOT / "build" / "bin"))
 SIM = BIN / "aidnav-sim"
 VENV_BIN = ROOT / ".venv" / "bin"
-sys.path[:0] = [str(ROOT / "build" / "lcmgen" / "python"), str(ROOT / "tools")]
+sys.path[:0] = [str(ROOT / "python"), str(ROOT / "build" / "lcmgen" / "python")]
 
 import aidnav  # noqa: E402
-import aidnav_simcore as core  # noqa: E402
+from aidnav.sim import core as core  # noqa: E402
 import lcm  # noqa: E402
 
 TYPES = {"POSITION_FIX": aidnav.position_fix_t, "ATTITUDE": aidnav.attitude_t,

@@ -36,10 +36,10 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 BIN = pathlib.Path(os.environ.get("AIDNAV_BIN", ROOT / "build" / "bin"))
-sys.path[:0] = [str(ROOT / "build" / "lcmgen" / "python"), str(ROOT / "tools")]
+sys.path[:0] = [str(ROOT / "python"), str(ROOT / "build" / "lcmgen" / "python")]
 
 import aidnav  # noqa: E402
-import aidnav_navlog as nl  # noqa: E402
+from aidnav.report import navlog as nl  # noqa: E402
 
 SMOOTH = BIN / "aidnav-smooth"
 ORACLE = BIN / "aidnav-smooth-oracle"

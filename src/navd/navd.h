@@ -2,7 +2,7 @@
  * navd.h — the real-time part of aidnav-navd without any LCM: the input
  * ring buffer, the fixed-lag feeding of the navigator, the extrapolation of
  * the lagged estimate to "now", the records directory and the checkpoint.
- * tools/aidnav_navd.c binds it to LCM.  docs/NAVD.md explains the design.
+ * src/navd/aidnav_navd.c binds it to LCM.  docs/NAVD.md explains the design.
  *
  * Time: every time here is message time (utime, us), never wall time,
  * except the silence extension of "now", which the caller computes.

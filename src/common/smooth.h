@@ -1,5 +1,5 @@
 /*
- * smooth.h — the parts of aidnav-smooth (tools/aidnav_smooth.c): its
+ * smooth.h — the parts of aidnav-smooth (src/smooth/aidnav_smooth.c): its
  * configuration (smooth_config.c, INI via inih), the merge of any number of
  * LCM logs into one time-ordered sample stream (smooth_merge.c) and the
  * exports of the smoothed navigation (smooth_export.c).

@@ -26,8 +26,10 @@ import time
 
 import can
 
-import aidnav_canio
-from aidnav_canbus import CHANNELS, DEFAULT_DBC, CanCodecError, VehicleBus
+from aidnav import cli
+from aidnav import lcmio
+from aidnav.can import dumpio
+from aidnav.can.codec import CHANNELS, DEFAULT_DBC, CanCodecError, VehicleBus
 
 PROG = "aidnav-lcm2can"
 MAX_REPORTED = 5
@@ -38,7 +40,7 @@ def frames_from_log(path, bus, bus_time="event", latency_s=0.0, on_error=None):
     of an LCM log, in bus-time order.  on_error(where, reason) per bad event."""
     lat_us = int(round(latency_s * 1e6))
     out = []
-    for ev_no, ts, chan, data in aidnav_canio.read_lcm_log(
+    for ev_no, ts, chan, data in lcmio.read_lcm_log(
             path, (lambda p, w, r: on_error(f"{p}: {w}", r)) if on_error else None):
         if chan not in CHANNELS:
             continue
@@ -68,9 +70,9 @@ def to_message(frame, channel=None):
 
 def write_dump(frames, out_path, channel="can0"):
     suffix = os.path.splitext(out_path)[1].lower()
-    if suffix not in aidnav_canio.SUFFIXES:
+    if suffix not in dumpio.SUFFIXES:
         raise ValueError(f"{out_path}: unknown CAN dump format {suffix!r}")
-    with aidnav_canio.open_writer(out_path) as logger:
+    with dumpio.open_writer(out_path) as logger:
         for f in frames:
             logger.on_message_received(to_message(f, channel if suffix == ".log" else None))
 
@@ -99,7 +101,7 @@ def play(frames, bus, speed, stop):
 def main(argv=None):
     ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog=__doc__.split("\n\n", 2)[2].format(EXIT=aidnav_canio.EXIT_STATUS_HELP))
+                                 epilog=__doc__.split("\n\n", 2)[2].format(EXIT=cli.EXIT_STATUS_HELP))
     ap.add_argument("log", metavar="LOG", help="LCM event log")
     ap.add_argument("-o", "--output", metavar="DUMP", help="write a CAN dump")
     ap.add_argument("--interface", help="python-can interface to play onto")
@@ -123,19 +125,19 @@ def main(argv=None):
         ap.error("give either -o DUMP or --interface/--channel")
     if not args.speed > 0:
         ap.error("--speed must be > 0")
-    if args.output and os.path.splitext(args.output)[1].lower() not in aidnav_canio.SUFFIXES:
-        ap.error(f"{args.output}: unknown dump format (suffix one of {' '.join(sorted(aidnav_canio.SUFFIXES))})")
-    aidnav_canio.refuse_overwrite([args.log, args.dbc], [args.output])
+    if args.output and os.path.splitext(args.output)[1].lower() not in dumpio.SUFFIXES:
+        ap.error(f"{args.output}: unknown dump format (suffix one of {' '.join(sorted(dumpio.SUFFIXES))})")
+    cli.refuse_overwrite([args.log, args.dbc], [args.output])
     if not os.path.isfile(args.log):
-        raise aidnav_canio.CliError(f"{args.log}: no such file")
+        raise cli.CliError(f"{args.log}: no such file")
     try:
         vbus = VehicleBus(args.dbc, latitude_deg=args.latitude, atmosphere_dbar=args.atmosphere)
     except CanCodecError as e:
-        raise aidnav_canio.CliError(str(e)) from None
+        raise cli.CliError(str(e)) from None
     out = None
     if args.output:
-        aidnav_canio.install_signal_cleanup()
-        out = aidnav_canio.AtomicOutput(args.output)
+        cli.install_signal_cleanup()
+        out = cli.AtomicOutput(args.output)
     nerr = [0]
 
     def on_error(where, reason):
@@ -147,17 +149,17 @@ def main(argv=None):
     if args.output:
         if not frames:
             out.discard()
-            raise aidnav_canio.CliError(f"{args.log}: no sensor event to encode ({nerr[0]} errors);"
+            raise cli.CliError(f"{args.log}: no sensor event to encode ({nerr[0]} errors);"
                                         f" {args.output} not written")
         write_dump(frames, out.tmp)
         out.commit()
         worst = None
     else:
         try:
-            bus = aidnav_canio.open_bus(args.interface, args.channel, args.bitrate, args.hop_limit)
+            bus = dumpio.open_bus(args.interface, args.channel, args.bitrate, args.hop_limit)
         except Exception as e:
             print(f"{PROG}: cannot open bus {args.interface}:{args.channel}: {e}", file=sys.stderr)
-            return aidnav_canio.EXIT_BAD_INPUT
+            return cli.EXIT_BAD_INPUT
         stop = []
         signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
         signal.signal(signal.SIGINT, lambda *_: stop.append(1))
@@ -175,5 +177,10 @@ def main(argv=None):
     return 0
 
 
+def run():
+    """Console-script entry point (pyproject.toml [project.scripts])."""
+    sys.exit(cli.run_cli(PROG, main))
+
+
 if __name__ == "__main__":
-    sys.exit(aidnav_canio.run_cli(PROG, main))
+    run()

@@ -12,8 +12,8 @@
  *                   held MRU rate of epoch k (what the smoother's outputs
  *                   need besides the smoothed state).  Same layout as
  *                   aidnav-smooth's private side record (checked at compile
- *                   time in tools/aidnav_smooth.c).
- *   DIR/navd.ckpt   the daemon's checkpoint (tools/navd_core.c), for a
+ *                   time in src/smooth/aidnav_smooth.c).
+ *   DIR/navd.ckpt   the daemon's checkpoint (src/navd/navd_core.c), for a
  *                   restart only; the smoother never reads it.
  *
  * Byte order and double format: native, as the store's header records them

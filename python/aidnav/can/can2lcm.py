@@ -29,8 +29,9 @@ import time
 
 import lcm
 
-import aidnav_canio
-from aidnav_canbus import CanCodecError, SampleAssembler, VehicleBus, DEFAULT_DBC
+from aidnav import cli
+from aidnav.can import dumpio
+from aidnav.can.codec import CanCodecError, SampleAssembler, VehicleBus, DEFAULT_DBC
 
 PROG = "aidnav-can2lcm"
 MAX_REPORTED = 5
@@ -91,7 +92,7 @@ class Converter:
             st.unknown[msg.arbitration_id] = st.unknown.get(msg.arbitration_id, 0) + 1
             return
         chan, name = hit
-        bad = aidnav_canio.time_problem(msg.timestamp)
+        bad = cli.time_problem(msg.timestamp)
         if bad:       # a live bus; dump records are checked by read_dump
             st.error(where, bad, kind="read")
             return
@@ -120,23 +121,23 @@ def run_files(conv, paths, stats):
     def stream(path):
         def on_error(p, where, reason):
             stats.error(f"{p}: {where}", reason, kind="read")
-        for recno, msg in aidnav_canio.read_dump(path, on_error):
+        for recno, msg in dumpio.read_dump(path, on_error):
             yield msg.timestamp, path, recno, msg
     # Dumps are in bus-time order each; several are merged by bus time.
     merged = heapq.merge(*(stream(p) for p in paths), key=lambda t: t[0])
     kind = "line"
     for _ts, path, recno, msg in merged:
-        kind = "frame" if os.path.splitext(path)[1].lower() not in aidnav_canio.TEXT_SUFFIXES else "line"
+        kind = "frame" if os.path.splitext(path)[1].lower() not in dumpio.TEXT_SUFFIXES else "line"
         conv.frame(msg, f"{path}: {kind} {recno}")
 
 
 def run_bus(conv, args, stats):
     try:
-        bus = aidnav_canio.open_bus(args.interface, args.channel, args.bitrate, args.hop_limit,
+        bus = dumpio.open_bus(args.interface, args.channel, args.bitrate, args.hop_limit,
                                     receive=True)
     except Exception as e:
         print(f"{PROG}: cannot open bus {args.interface}:{args.channel}: {e}", file=sys.stderr)
-        return aidnav_canio.EXIT_BAD_INPUT
+        return cli.EXIT_BAD_INPUT
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
@@ -161,7 +162,7 @@ def run_bus(conv, args, stats):
 def main(argv=None):
     ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog=__doc__.split("\n\n", 2)[2].format(EXIT=aidnav_canio.EXIT_STATUS_HELP))
+                                 epilog=__doc__.split("\n\n", 2)[2].format(EXIT=cli.EXIT_STATUS_HELP))
     ap.add_argument("inputs", nargs="*", metavar="INPUT", help="CAN dump files")
     ap.add_argument("-o", "--output", required=True, metavar="OUT.lcmlog")
     ap.add_argument("--dbc", default=DEFAULT_DBC, help="DBC file (default %(default)s)")
@@ -184,21 +185,21 @@ def main(argv=None):
         ap.error("a live bus needs both --interface and --channel")
     if live == bool(args.inputs):
         ap.error("give either dump files or --interface/--channel")
-    aidnav_canio.refuse_overwrite(args.inputs + [args.dbc], [args.output])
+    cli.refuse_overwrite(args.inputs + [args.dbc], [args.output])
     for p in args.inputs:
         if not os.path.isfile(p):
-            raise aidnav_canio.CliError(f"{p}: no such file")
-        if os.path.splitext(p)[1].lower() not in aidnav_canio.SUFFIXES:
-            raise aidnav_canio.CliError(f"{p}: unknown dump format (suffix must be one of "
-                                        f"{' '.join(sorted(aidnav_canio.SUFFIXES))})", 2)
+            raise cli.CliError(f"{p}: no such file")
+        if os.path.splitext(p)[1].lower() not in dumpio.SUFFIXES:
+            raise cli.CliError(f"{p}: unknown dump format (suffix must be one of "
+                                        f"{' '.join(sorted(dumpio.SUFFIXES))})", 2)
     try:
         bus = VehicleBus(args.dbc, latency_s=args.latency, latitude_deg=args.latitude,
                          atmosphere_dbar=args.atmosphere)
     except CanCodecError as e:
-        raise aidnav_canio.CliError(str(e)) from None
+        raise cli.CliError(str(e)) from None
     if not live:
-        aidnav_canio.install_signal_cleanup()
-    out = aidnav_canio.AtomicOutput(args.output)
+        cli.install_signal_cleanup()
+    out = cli.AtomicOutput(args.output)
     stats = Stats(args.quiet)
     conv = Converter(bus, out.tmp, stats)
     rc = 0
@@ -218,12 +219,17 @@ def main(argv=None):
         return rc
     if not live and conv.nwritten == 0:
         out.discard()
-        raise aidnav_canio.CliError(f"{', '.join(args.inputs)}: no decodable frame "
+        raise cli.CliError(f"{', '.join(args.inputs)}: no decodable frame "
                                     f"({stats.frames} frames, {stats.read_errors} bad dump records, "
                                     f"{stats.decode_errors} decode errors); {args.output} not written")
     out.commit()
     return 0
 
 
+def run():
+    """Console-script entry point (pyproject.toml [project.scripts])."""
+    sys.exit(cli.run_cli(PROG, main))
+
+
 if __name__ == "__main__":
-    sys.exit(aidnav_canio.run_cli(PROG, main))
+    run()

@@ -35,9 +35,9 @@ import time
 import lcm
 
 import aidnav
-import aidnav_canio
-import aidnav_parsers as P
-from aidnav_seawater import depth_from_pressure
+from aidnav import cli
+from aidnav.serial import parsers as P
+from aidnav.seawater import depth_from_pressure
 
 PROG = "aidnav-serial2lcm"
 MAX_REPORTED = 10
@@ -340,7 +340,7 @@ def dump_records(path, plain_port, start_time, on_error):
                 on_error(where, "not a dump line (<unix time> <port> <record>)")
                 continue
             t, port, rec = m.groups()
-            bad = aidnav_canio.time_problem(t)
+            bad = cli.time_problem(t)
             if bad:
                 on_error(where, bad)
                 continue
@@ -362,7 +362,7 @@ def parse_start_time(s):
     except ValueError:
         pass
     else:
-        bad = aidnav_canio.time_problem(s)
+        bad = cli.time_problem(s)
         if bad:
             raise argparse.ArgumentTypeError(f"--start-time {s!r}: {bad}")
         return float(s)
@@ -385,7 +385,7 @@ def run_live(conv, args, stats):
             ser = serial.serial_for_url(dev, baudrate=args.baud, timeout=0.2)
         except (serial.SerialException, ValueError) as e:
             print(f"{PROG}: cannot open {dev}: {e}", file=sys.stderr)
-            return aidnav_canio.EXIT_BAD_INPUT
+            return cli.EXIT_BAD_INPUT
         ports.append((ser, name, conv.cfg.port(name)))
     dump = open(args.dump, "a") if args.dump else None
     stop = threading.Event()
@@ -464,7 +464,7 @@ def _frames(buf, pc):
 def main(argv=None):
     ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog=__doc__.split("\n\n", 2)[2].format(EXIT=aidnav_canio.EXIT_STATUS_HELP))
+                                 epilog=__doc__.split("\n\n", 2)[2].format(EXIT=cli.EXIT_STATUS_HELP))
     ap.add_argument("dumps", nargs="*", metavar="DUMP")
     ap.add_argument("-o", "--output", required=True, metavar="OUT.lcmlog")
     ap.add_argument("--config", metavar="F", help="INI file: [general] and [port NAME] sections")
@@ -481,17 +481,17 @@ def main(argv=None):
     if bool(args.port) == bool(args.dumps):
         ap.error("give either dump files or --port")
     # the live raw dump is appended to: it may not be the output either
-    aidnav_canio.refuse_overwrite(args.dumps + [args.config], [args.output, args.dump])
+    cli.refuse_overwrite(args.dumps + [args.config], [args.output, args.dump])
     for p in args.dumps:
         if not os.path.isfile(p):
-            raise aidnav_canio.CliError(f"{p}: no such file")
+            raise cli.CliError(f"{p}: no such file")
     try:
         cfg = Config(args.config)
     except ConfigError as e:
-        raise aidnav_canio.CliError(str(e)) from None
+        raise cli.CliError(str(e)) from None
     if not args.port:
-        aidnav_canio.install_signal_cleanup()
-    out = aidnav_canio.AtomicOutput(args.output)
+        cli.install_signal_cleanup()
+    out = cli.AtomicOutput(args.output)
     stats = Stats(args.quiet)
     conv = Converter(cfg, out.tmp, stats)
     rc = 0
@@ -516,11 +516,16 @@ def main(argv=None):
         return rc
     if not args.port and not stats.written:
         out.discard()
-        raise aidnav_canio.CliError(f"{', '.join(args.dumps)}: no good record ({stats.records} "
+        raise cli.CliError(f"{', '.join(args.dumps)}: no good record ({stats.records} "
                                     f"records, {stats.bad} bad); {args.output} not written")
     out.commit()
     return 0
 
 
+def run():
+    """Console-script entry point (pyproject.toml [project.scripts])."""
+    sys.exit(cli.run_cli(PROG, main))
+
+
 if __name__ == "__main__":
-    sys.exit(aidnav_canio.run_cli(PROG, main))
+    run()

@@ -4,7 +4,7 @@
 Writes a vehicle log (ATTITUDE, HEADING, DVL, DEPTH, NAV_TRUTH) and the
 position fixes (POSITION_FIX, DGPS + HiPAP) either into the same log or, with
 --vessel-log, into a separate one as on a real survey.  The sensor error
-models are the simulator's own code (tools/aidnav_simcore.py), with defaults
+models are the simulator's own code (python/aidnav/sim/core.py), with defaults
 equal to the filter's defaults (docs/MODEL.md §9): it is the filter's test.
 See docs/SIM.md.
 """
@@ -17,7 +17,7 @@ import os
 import sys
 import time
 
-import aidnav_simcore as core
+from aidnav.sim import core as core
 
 MAX_DURATION_S = 4 * 86400.0
 
@@ -190,7 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="change an error-model or motion parameter (list below)")
     p.add_argument("--can-dump", metavar="F",
-                   help="also write the vehicle's sensors as a CAN dump per fixtures/can/aidnav_vehicle.dbc "
+                   help="also write the vehicle's sensors as a CAN dump per aidnav/can/aidnav_vehicle.dbc "
                         "(format by suffix: .log candump -L, .asc, .blf, .trc, .csv; docs/CAN-SERIAL.md)")
     p.add_argument("--serial-dump", metavar="F",
                    help="also write the vessel's telegrams (GGA, HDT, PSIMSSB) for the fixes as a serial dump "
@@ -312,14 +312,14 @@ def main(argv=None) -> int:
         print(f"aidnav-sim: cannot write the log: {e}", file=sys.stderr)
         return 1
     if args.can_dump or args.serial_dump:
-        import aidnav_dumps   # python-can, cantools: only when asked for
+        from aidnav.sim import dumps   # python-can, cantools: only when asked for
         try:
             if args.can_dump:
                 progress("writing the CAN dump")
-                aidnav_dumps.write_can_dump(args.output, args.can_dump)
+                dumps.write_can_dump(args.output, args.can_dump)
             if args.serial_dump:
                 progress("writing the serial dump")
-                aidnav_dumps.write_serial_dump(args.vessel_log or args.output, args.serial_dump)
+                dumps.write_serial_dump(args.vessel_log or args.output, args.serial_dump)
         except (ValueError, OSError) as e:
             if show:
                 sys.stderr.write("\n")
@@ -347,5 +347,10 @@ def main(argv=None) -> int:
     return 0
 
 
-if __name__ == "__main__":
+def run():
+    """Console-script entry point (pyproject.toml [project.scripts])."""
     sys.exit(main())
+
+
+if __name__ == "__main__":
+    run()

@@ -51,16 +51,20 @@ import time
 import numpy as np
 from scipy import stats
 
-import aidnav_navlog as nl
+from aidnav.cli import tool_path
+from aidnav.report import navlog as nl
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
-BIN = pathlib.Path(os.environ.get("AIDNAV_BIN", ROOT / "build" / "bin"))
+
+def _prog(name):
+    return pathlib.Path(tool_path(name))
+
+
 AXES = ("north", "east", "heading")
 SOLUTIONS = ("filtered", "smoothed")
-ORACLE_DEFAULT = BIN / "aidnav-smooth-oracle"
+ORACLE_DEFAULT = _prog("aidnav-smooth-oracle")
 
 EPILOG = f"""\
-outputs in DIR (default build/montecarlo/NAME): montecarlo.json,
+outputs in DIR (default aidnav-montecarlo/NAME in the current directory): montecarlo.json,
 montecarlo.md (the table, also printed), montecarlo.png (RMS error and RMS
 sigma against time; run-averaged z^2 against time with its 95 % band; with
 both cores also their largest difference over the runs against time).
@@ -121,7 +125,7 @@ def build_parser():
                    help=f"smoother program on the oracle core (default {ORACLE_DEFAULT})")
     p.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1, metavar="J",
                    help="runs in parallel (default: the number of CPUs)")
-    p.add_argument("--out", metavar="DIR", help="output directory (default build/montecarlo/NAME)")
+    p.add_argument("--out", metavar="DIR", help="output directory (default aidnav-montecarlo/NAME here)")
     p.add_argument("--keep", action="store_true", help="keep the simulated and smoothed logs in DIR/runs")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     return p
@@ -149,7 +153,7 @@ def one_run(seed, args, cores, work):
     error and sigma arrays on the solution epochs."""
     import aidnav
     mission = os.path.join(work, f"mission-{seed}.lcmlog")
-    cmd = [BIN / "aidnav-sim", "--scenario", args.scenario, "--seed", seed, "-o", mission, "--quiet"]
+    cmd = [_prog("aidnav-sim"), "--scenario", args.scenario, "--seed", seed, "-o", mission, "--quiet"]
     if args.duration:
         cmd += ["--duration", args.duration]
     _run(cmd + list(args.sim_arg), seed)
@@ -411,7 +415,7 @@ def main(argv=None) -> int:
         return 2
     cores = {}
     if args.core in ("auto", "c", "both"):
-        cores["c"] = BIN / "aidnav-smooth"
+        cores["c"] = _prog("aidnav-smooth")
     if args.core in ("oracle", "both") or (args.core == "auto" and oracle_ok):
         cores["oracle"] = oracle
     if args.core == "auto" and "oracle" not in cores:
@@ -419,11 +423,11 @@ def main(argv=None) -> int:
                 "(make build/bin/aidnav-smooth-oracle), so the C++/Eigen oracle did not run")
     elif args.core == "c":
         note = "C core only (--core c)"
-    for c, prog in list(cores.items()) + [("sim", BIN / "aidnav-sim")]:
+    for c, prog in list(cores.items()) + [("sim", _prog("aidnav-sim"))]:
         if not pathlib.Path(prog).is_file():
             print(f"aidnav-montecarlo: {prog}: no such program (run make)", file=sys.stderr)
             return 1
-    out = pathlib.Path(args.out or ROOT / "build" / "montecarlo" / args.scenario)
+    out = pathlib.Path(args.out or pathlib.Path("aidnav-montecarlo") / args.scenario)
     try:
         out.mkdir(parents=True, exist_ok=True)
         work = str(out / "runs") if args.keep else tempfile.mkdtemp(prefix="aidnav-mc-")
@@ -488,5 +492,10 @@ def main(argv=None) -> int:
     return 0
 
 
-if __name__ == "__main__":
+def run():
+    """Console-script entry point (pyproject.toml [project.scripts])."""
     sys.exit(main())
+
+
+if __name__ == "__main__":
+    run()

@@ -150,7 +150,7 @@ static int64_t be64(const uint8_t *p)
 /* ---- outputs ------------------------------------------------------------ */
 
 /* nav_t exactly as aidnav-smooth fills NAV_FILTERED (fill_nav and
- * epoch_from_solution of tools/aidnav_smooth.c), so the lagged epochs
+ * epoch_from_solution of src/smooth/aidnav_smooth.c), so the lagged epochs
  * compare bit for bit. */
 static void fill_nav(aidnav_nav_t *m, const app_t *a, const aidnav_solution_t *s,
                      const aidnav_deadreckon_t *dr, uint32_t extra)

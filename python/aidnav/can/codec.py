@@ -1,7 +1,8 @@
 """The aidnav vehicle CAN bus: LCM sensor samples <-> CAN frames, per a DBC.
 
 Shared by aidnav-can2lcm, aidnav-lcm2can and the simulator's dump writer
-(aidnav_dumps).  The DBC (default fixtures/can/aidnav_vehicle.dbc) defines
+(aidnav.sim.dumps).  The DBC (default aidnav_vehicle.dbc beside this module,
+installed with the package) defines
 the layout and scaling of each signal; this module only knows the *names*
 of the messages and signals (a replacement DBC may change IDs, layouts and
 scalings but must keep the names; see docs/CAN-SERIAL.md).
@@ -19,10 +20,9 @@ import os
 import cantools
 
 import aidnav
-from aidnav_seawater import depth_from_pressure, pressure_from_depth
+from aidnav.seawater import depth_from_pressure, pressure_from_depth
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-DEFAULT_DBC = os.path.join(REPO, "fixtures", "can", "aidnav_vehicle.dbc")
+DEFAULT_DBC = os.path.join(os.path.dirname(os.path.abspath(__file__)), "aidnav_vehicle.dbc")
 TIME_SIGNAL = "SensorTime"
 DEPTH_NA_RAW = -(1 << 19)
 

@@ -1,8 +1,8 @@
 /*
  * utime_judge.h — is a sample's time stamp plausible?  One rule, one
  * implementation, used by aidnav-smooth's merge (one judge per input log,
- * tools/smooth_merge.c) and by aidnav-navd (one judge for all it receives,
- * tools/aidnav_navd.c).  docs/NAVD.md, "Time stamps", states it for users.
+ * src/common/smooth_merge.c) and by aidnav-navd (one judge for all it receives,
+ * src/navd/aidnav_navd.c).  docs/NAVD.md, "Time stamps", states it for users.
  *
  * Why: a stream's clock (the merge's frontier of a log, navd's message
  * clock "now") decides what is late.  Taken from single samples, one bad

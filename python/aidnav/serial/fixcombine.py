@@ -34,7 +34,8 @@ import numpy as np
 import pymap3d
 
 import aidnav
-import aidnav_canio
+from aidnav import cli
+from aidnav import lcmio
 
 PROG = "aidnav-fixcombine"
 AXES = {"forward": (1, 0), "aft": (-1, 0), "starboard": (0, 1), "port": (0, -1)}
@@ -154,7 +155,7 @@ def combine(paths, out_path, st, on_error, on_notice=lambda line: print(line, fi
     gps, hdg, att, hipap = Series(), Series(), Series(), []
     legacy, skipped_hdg = set(), [0]
     for p in paths:
-        for ev, ts, chan, data in aidnav_canio.read_lcm_log(p, on_error):
+        for ev, ts, chan, data in lcmio.read_lcm_log(p, on_error):
             try:
                 if chan == "VESSEL_GPS":
                     m = aidnav.vessel_gps_t.decode(data)
@@ -353,22 +354,22 @@ def w_angle(hd):
 def main(argv=None):
     ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog=__doc__.split("\n\n", 2)[2].format(EXIT=aidnav_canio.EXIT_STATUS_HELP))
+                                 epilog=__doc__.split("\n\n", 2)[2].format(EXIT=cli.EXIT_STATUS_HELP))
     ap.add_argument("logs", nargs="+", metavar="VESSEL.lcmlog")
     ap.add_argument("-o", "--output", required=True, metavar="FIXES.lcmlog")
     ap.add_argument("--config", metavar="F", help="INI file with a [fixcombine] section")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
-    aidnav_canio.refuse_overwrite(args.logs + [args.config], [args.output])
+    cli.refuse_overwrite(args.logs + [args.config], [args.output])
     for p in args.logs:
         if not os.path.isfile(p):
-            raise aidnav_canio.CliError(f"{p}: no such file")
+            raise cli.CliError(f"{p}: no such file")
     if args.config is not None and not os.path.isfile(args.config):
-        raise aidnav_canio.CliError(f"{args.config}: no such file (or not a file)")
+        raise cli.CliError(f"{args.config}: no such file (or not a file)")
     try:
         st = Settings(args.config)
     except (OSError, ValueError, KeyError, configparser.Error) as e:
-        raise aidnav_canio.CliError(f"{args.config}: {e}") from None
+        raise cli.CliError(f"{args.config}: {e}") from None
     nerr = [0]
 
     def on_error(p, where, reason):
@@ -376,8 +377,8 @@ def main(argv=None):
         if nerr[0] <= 5 and not args.quiet:
             print(f"{PROG}: {p}: {where}: {reason}", file=sys.stderr)
 
-    aidnav_canio.install_signal_cleanup()
-    out = aidnav_canio.AtomicOutput(args.output)
+    cli.install_signal_cleanup()
+    out = cli.AtomicOutput(args.output)
     n, total, skipped, not_true = combine(
         args.logs, out.tmp, st, on_error,
         (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr)))
@@ -391,11 +392,16 @@ def main(argv=None):
         # nothing to combine (HiPAP positions all skipped by reason are
         # counted in the summary above and still give a valid, empty log)
         out.discard()
-        raise aidnav_canio.CliError(f"{', '.join(args.logs)}: no readable HIPAP event "
+        raise cli.CliError(f"{', '.join(args.logs)}: no readable HIPAP event "
                                     f"({nerr[0]} bad events); {args.output} not written")
     out.commit()
     return 0
 
 
+def run():
+    """Console-script entry point (pyproject.toml [project.scripts])."""
+    sys.exit(cli.run_cli(PROG, main))
+
+
 if __name__ == "__main__":
-    sys.exit(aidnav_canio.run_cli(PROG, main))
+    run()

@@ -33,15 +33,15 @@ import datetime as _dt
 import json
 import math
 import os
-import pathlib
 import subprocess
 import sys
 
 import numpy as np
 
-import aidnav_navlog as nl
+from aidnav.cli import tool_path
+from aidnav.report import navlog as nl
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
+
 CHANNELS = ("POSITION_FIX", "HEADING", "ATTITUDE", "NAV_TRUTH",
             "NAV_DEADRECKON", "NAV_FILTERED", "NAV_SMOOTHED")
 OMEGA_E = 7.292115e-5
@@ -101,13 +101,13 @@ def build_parser():
 def read_config(path):
     """The error model of an aidnav-smooth INI file.  The file is checked by
     aidnav-smooth itself (`--config F --print-config`: the one table of keys
-    and plausible ranges, tools/smooth_config.c), so the report refuses
+    and plausible ranges, src/common/smooth_config.c), so the report refuses
     exactly what the smoother refuses, with its one-line message; the values
     are then read from the normalised print-out."""
     vals = {k[1]: v for k, v in MODEL_KEYS.items()}
     if path is None:
         return vals
-    smooth = pathlib.Path(os.environ.get("AIDNAV_BIN", ROOT / "build" / "bin")) / "aidnav-smooth"
+    smooth = tool_path("aidnav-smooth")
     try:
         p = subprocess.run([str(smooth), "--config", str(path), "--print-config"],
                            capture_output=True, text=True)
@@ -688,5 +688,10 @@ def main(argv=None) -> int:
     return 0
 
 
-if __name__ == "__main__":
+def run():
+    """Console-script entry point (pyproject.toml [project.scripts])."""
     sys.exit(main())
+
+
+if __name__ == "__main__":
+    run()

@@ -4,14 +4,14 @@
 as a serial dump (GGA, HDT, $PSIMSSB; the format aidnav-serial2lcm reads),
 so the whole chain can be tested from raw dumps.
 
-  python tools/aidnav_dumps.py MISSION.lcmlog [--vessel-log F] --can-dump F.log --serial-dump F.dump
+  python -m aidnav.sim.dumps MISSION.lcmlog [--vessel-log F] --can-dump F.log --serial-dump F.dump
 
 Library use (what `aidnav-sim --can-dump F --serial-dump F` calls after it
 has written its LCM log(s)):
 
-  import aidnav_dumps
-  aidnav_dumps.write_can_dump(vehicle_lcmlog, can_dump_path)
-  aidnav_dumps.write_serial_dump(log_with_POSITION_FIX, serial_dump_path)
+  from aidnav.sim import dumps
+  dumps.write_can_dump(vehicle_lcmlog, can_dump_path)
+  dumps.write_serial_dump(log_with_POSITION_FIX, serial_dump_path)
 
 The vessel is placed so that aidnav-fixcombine (default config: zero lever
 arms, HiPAP H frame x starboard / y forward, alignment 0) reconstructs each
@@ -30,15 +30,15 @@ import time
 import pymap3d
 
 import aidnav
-import aidnav_canio
-import aidnav_lcm2can
-import aidnav_parsers as P
-from aidnav_canbus import VehicleBus
+from aidnav import lcmio
+from aidnav.can import lcm2can
+from aidnav.serial import parsers as P
+from aidnav.can.codec import VehicleBus
 
 VESSEL_HEADING_DEG = 30.0
 VESSEL_BEARING_DEG = 200.0
 GPS_QUALITY = 2
-GPS_SIGMA_Q2 = 0.5            # aidnav_fixcombine.DEFAULT_GPS_SIGMA[2]
+GPS_SIGMA_Q2 = 0.5            # fixcombine.DEFAULT_GPS_SIGMA[2]
 HEADING_SIGMA_DEG = 0.05      # aidnav_fixcombine default vessel_heading_sigma_deg
 
 
@@ -48,11 +48,11 @@ def write_can_dump(lcm_path, dump_path, latency_s=0.002, dbc=None, on_error=None
     number of frames."""
     errors = []
     bus = VehicleBus(dbc)
-    frames = aidnav_lcm2can.frames_from_log(lcm_path, bus, "utime", latency_s,
+    frames = lcm2can.frames_from_log(lcm_path, bus, "utime", latency_s,
                                             on_error or (lambda w, r: errors.append(f"{w}: {r}")))
     if errors:
         raise ValueError(f"{len(errors)} samples the DBC cannot carry, first: {errors[0]}")
-    aidnav_lcm2can.write_dump(frames, dump_path)
+    lcm2can.write_dump(frames, dump_path)
     return len(frames)
 
 
@@ -84,7 +84,7 @@ def write_serial_dump(lcm_path, dump_path, latency_s=0.05):
     psi = math.radians(VESSEL_HEADING_DEG)
     beta = math.radians(VESSEL_BEARING_DEG)
     n = 0
-    for _ev, ts, chan, data in aidnav_canio.read_lcm_log(lcm_path):
+    for _ev, ts, chan, data in lcmio.read_lcm_log(lcm_path):
         if chan != "POSITION_FIX":
             continue
         f = aidnav.position_fix_t.decode(data)
@@ -142,5 +142,10 @@ def main(argv=None):
     return 0
 
 
-if __name__ == "__main__":
+def run():
+    """Console-script entry point (pyproject.toml [project.scripts])."""
     sys.exit(main())
+
+
+if __name__ == "__main__":
+    run()

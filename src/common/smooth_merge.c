@@ -15,7 +15,7 @@
  * handed out) is dropped and counted: the navigator cannot go back in time.
  *
  * Time stamps: every sample is judged against its own log before anything
- * moves (tools/utime_judge.h states the rule): zero, negative, outside
+ * moves (src/common/utime_judge.h states the rule): zero, negative, outside
  * 1980..2100, more than max_jump behind the log, or ahead of it by more
  * than `step` without the log's next samples confirming the jump: refused
  * and counted as implausible by itself; the log's frontier, its channels'

@@ -662,7 +662,7 @@ static int check_outputs(run_t *r, const char *const *inputs, int ninputs, const
 /* ==== --records DIR: the backward pass over aidnav-navd's records ==========
  *
  * A separate path (issue 5): aidnav-navd ran the forward pass onboard and
- * persisted its records (tools/navd_records.h); here only the RTS pass and
+ * persisted its records (src/common/navd_records.h); here only the RTS pass and
  * the outputs run: aidnav_resume gives a navigator over the persisted
  * records (origin, t_init, count from the metadata), and aidnav_smooth runs
  * the RTS pass and delivers the solutions to the same on_smoothed as the

@@ -2,7 +2,7 @@
 
 Shared by aidnav-report and aidnav-montecarlo:
   1. read_logs(): a resynchronising LCM event-log reader (the rules of
-     tools/lcmlog.h, in Python: the lcm module's EventLog stops at the first
+     src/common/lcmlog.h, in Python: the lcm module's EventLog stops at the first
      damaged byte, FIELD-NOTES.md) that keeps the events of the channels asked
      for and reports every damaged span as "file: byte offset: reason";
   2. decoding of the fixed-size aidnav types into numpy structured arrays
@@ -103,7 +103,7 @@ def _header_ok(buf, off, size):
 
 
 def _event_at(buf, off, size):
-    """(reason or None, channel, data_start, end): rule 1 of tools/lcmlog.h."""
+    """(reason or None, channel, data_start, end): rule 1 of src/common/lcmlog.h."""
     reason, ch, dl, end = _header_ok(buf, off, size)
     if reason:
         return reason, None, 0, 0

@@ -5,7 +5,7 @@
  * Why the lagged filter equals the post-processing forward pass: the
  * navigator (lib/aidnav.h) is a deterministic function of the sequence of
  * samples it is fed.  aidnav-smooth feeds the merged logs in the order
- * (utime, kind, arrival) (tools/smooth_merge.c).  navd keeps every received
+ * (utime, kind, arrival) (src/common/smooth_merge.c).  navd keeps every received
  * sample in a ring sorted by the same key and feeds a sample only once it is
  * older than now - L; any sample that arrives with a utime at or below what
  * was already fed is dropped and counted.  So when no sample is dropped
