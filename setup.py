@@ -42,4 +42,9 @@ class SdistWithLcmTypes(sdist):
             self.copy_file(f, os.path.join(base_dir, "lcmtypes", os.path.basename(f)))
 
 
-setup(cmdclass={"build_py": BuildPyWithLcmTypes, "sdist": SdistWithLcmTypes})
+# setuptools' own scratch (build/lib, *.egg-info) under the checkout's build/,
+# never beside the sources.
+SCRATCH = os.path.join("build", "pybuild")
+os.makedirs(SCRATCH, exist_ok=True)
+setup(cmdclass={"build_py": BuildPyWithLcmTypes, "sdist": SdistWithLcmTypes},
+      options={"build": {"build_base": SCRATCH}, "egg_info": {"egg_base": SCRATCH}})

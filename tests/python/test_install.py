@@ -1,11 +1,16 @@
 """make install into a temporary DESTDIR (issue 13): headers, static and
-shared library with its soname, aidnav.pc, the C tools; a program built
-against it with pkg-config alone; the installed aidnav-smooth smoothing the
-fixture mission; no path into the checkout anywhere in the tree; make
+shared library with its soname, aidnav.pc, the C tools, the Python package in
+its own venv with its console scripts linked into bin/; a program built
+against it with pkg-config alone; the installed tools (C and Python, nothing
+from the checkout on the path) simulating, smoothing and reporting a mission;
+no path into the checkout and none into the staging tree anywhere; make
 uninstall removing it all again."""
+import json
 import os
 import pathlib
+import re
 import subprocess
+import sys
 
 import pytest
 
@@ -58,19 +63,37 @@ def sh(args, **kw):
     return p
 
 
+VENV = "lib/aidnav/venv"
+PY_SCRIPTS = re.findall(r'^(aidnav-[a-z0-9]+)\s*=\s*"[\w.]+:run"', (ROOT / "pyproject.toml").read_text(), re.M)
+
+
+def clean_env(**extra):
+    """The environment of a user of the installed tree: nothing of the
+    checkout (no PYTHONPATH, AIDNAV_BIN, VIRTUAL_ENV; a bare PATH)."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PYTHONPATH", "AIDNAV_BIN", "VIRTUAL_ENV", "PYTHONHOME")}
+    env["PATH"] = "/usr/bin:/bin"
+    env["PYTHONDONTWRITEBYTECODE"] = "1"   # keep the staged tree as installed
+    env.update(extra)
+    return env
+
+
 @pytest.fixture(scope="module")
 def staged(tmp_path_factory):
     dest = tmp_path_factory.mktemp("destdir")
+    env = {k: v for k, v in os.environ.items() if k != "VIRTUAL_ENV"}
     sh(["make", "-C", ROOT, "--no-print-directory", "install", f"DESTDIR={dest}",
-        f"PREFIX={PREFIX}"])
+        f"PREFIX={PREFIX}"], env=env)
     return dest, dest / PREFIX.lstrip("/")
 
 
 def test_the_tree_is_what_a_c_library_installs(staged):
     _, root = staged
-    got = sorted(str(p.relative_to(root)) for p in root.rglob("*") if not p.is_dir())
+    got = sorted(str(p.relative_to(root)) for p in root.rglob("*")
+                 if not p.is_dir() and not str(p.relative_to(root)).startswith(VENV + "/"))
+    assert PY_SCRIPTS and "aidnav-sim" in PY_SCRIPTS and "aidnav-report" in PY_SCRIPTS
     assert got == sorted([
-        "bin/aidnav-navd", "bin/aidnav-smooth",
+        "bin/aidnav-navd", "bin/aidnav-smooth", *(f"bin/{s}" for s in PY_SCRIPTS),
         "include/aidnav/aidnav.h", "include/aidnav/aidnav_store_file.h",
         "include/aidnav/aidnav_store_mem.h", "include/aidnav/lkf.h", "include/aidnav/nav7.h",
         "lib/libaidnav.a", "lib/libaidnav.so", "lib/libaidnav.so.0", "lib/libaidnav.so.0.2.0",
@@ -80,12 +103,64 @@ def test_the_tree_is_what_a_c_library_installs(staged):
     assert "Library soname: [libaidnav.so.0]" in soname
 
 
-def test_no_path_into_the_checkout(staged):
-    _, root = staged
-    needle = str(ROOT).encode()
+def test_no_path_into_the_checkout_nor_the_staging_tree(staged):
+    dest, root = staged
+    needles = (str(ROOT).encode(), str(dest).encode())
+    files = 0
     for p in root.rglob("*"):
-        if p.is_file() and not p.is_symlink():
-            assert needle not in p.read_bytes(), f"{p} holds {ROOT}"
+        if p.is_symlink():
+            assert not os.readlink(p).startswith(str(dest)) and str(ROOT) not in os.readlink(p), p
+        elif p.is_file():
+            files += 1
+            data = p.read_bytes()
+            for n in needles:
+                assert n not in data, f"{p} holds {n.decode()}"
+            assert p.suffix != ".pyc", f"{p}: compiled in the staging tree"
+    assert files > 100       # the venv is there
+    for s in PY_SCRIPTS:     # the console scripts, linked into bin/, run the venv's Python
+        link = root / "bin" / s
+        assert os.readlink(link) == f"../{VENV}/bin/{s}"
+        assert link.read_text().splitlines()[0] == f"#!{PREFIX}/{VENV}/bin/python3"
+
+
+def installed_python(root):
+    """The installed venv's Python, run from the staging tree (it finds its
+    pyvenv.cfg beside itself; the #! lines name the final PREFIX)."""
+    return root / VENV / "bin" / "python"
+
+
+def test_the_python_package_is_installed_with_its_lcm_types(staged):
+    _, root = staged
+    code = ("import aidnav, aidnav.sim.cli, aidnav.report.cli, aidnav.can.can2lcm, "
+            "aidnav.serial.serial2lcm, json; "
+            "print(json.dumps({'file': aidnav.__file__, 'types': list(aidnav.LCM_TYPES), "
+            "'fp': {t: getattr(aidnav, t)._get_packed_fingerprint().hex() for t in aidnav.LCM_TYPES}}))")
+    got = json.loads(sh([installed_python(root), "-c", code], env=clean_env(), cwd="/").stdout)
+    assert got["file"].startswith(str(root / VENV))
+    lcm_files = sorted(p.stem for p in (ROOT / "lcmtypes").glob("*.lcm"))
+    assert got["types"] == lcm_files
+    # generated at build time from the same .lcm files as the checkout's types
+    sys.path[:0] = [str(ROOT / "python"), str(ROOT / "build" / "lcmgen" / "python")]
+    import aidnav
+    assert got["fp"] == {t: getattr(aidnav, t)._get_packed_fingerprint().hex() for t in lcm_files}
+
+
+def test_the_package_pins_are_requirements_pins():
+    """pyproject.toml's dependencies are pinned exactly as requirements.txt pins them."""
+    def pins(lines):
+        out = {}
+        for line in lines:
+            m = re.match(r'\s*"?([A-Za-z0-9_.-]+)(\[[^]]*\])?==([^"\s,]+)', line)
+            if m:
+                out[m.group(1).lower()] = m.group(3)
+        return out
+    py = (ROOT / "pyproject.toml").read_text()
+    deps = py[py.index("dependencies = ["):py.index("]\n", py.index("dependencies = ["))]
+    want = pins(deps.splitlines())
+    have = pins((ROOT / "requirements.txt").read_text().splitlines())
+    assert want and all(have.get(k) == v for k, v in want.items()), (want, have)
+    build = py[py.index("requires = ["):py.index("]", py.index("requires = ["))]
+    assert pins(build.replace(",", "\n").splitlines())["lcm"] == have["lcm"]
 
 
 def pkg_env(dest):
@@ -129,11 +204,34 @@ def test_installed_tools_run_and_smooth_the_fixture_mission(staged, tmp_path):
     assert (tmp_path / "o.csv").read_bytes() == (FIXTURE / "smoothed.csv").read_bytes()
 
 
-def test_uninstall_removes_it_all(tmp_path):
-    dest = tmp_path / "d"
-    sh(["make", "-C", ROOT, "--no-print-directory", "install", f"DESTDIR={dest}",
-        f"PREFIX={PREFIX}"])
+def test_installed_python_tools_run_with_the_installed_c_tools(staged, tmp_path):
+    """Everything from the installed tree only: aidnav-sim -> aidnav-smooth
+    -> aidnav-report (which finds aidnav-smooth beside itself to check a config)."""
+    _, root = staged
+    py, env = installed_python(root), clean_env()
+    for s in PY_SCRIPTS:
+        p = sh([py, root / "bin" / s, "--help"], env=env, cwd=tmp_path)
+        assert "usage" in p.stdout.lower(), s
+    sh([py, root / "bin" / "aidnav-sim", "--scenario", "paper", "--duration", "300", "--seed", "3",
+        "-o", "m.lcmlog", "--quiet"], env=env, cwd=tmp_path)
+    sh([root / "bin" / "aidnav-smooth", "m.lcmlog", "-o", "nav.lcmlog", "--quiet"], env=env, cwd=tmp_path)
+    cfg = sh([root / "bin" / "aidnav-smooth", "--print-config"], env=env).stdout
+    (tmp_path / "c.ini").write_text(cfg)
+    sh([py, root / "bin" / "aidnav-report", "m.lcmlog", "nav.lcmlog", "--config", "c.ini", "--out", "rep"],
+       env=env, cwd=tmp_path)
+    summary = json.loads((tmp_path / "rep" / "summary.json").read_text())
+    assert summary and (tmp_path / "rep" / "fig4_trajectory.png").stat().st_size > 10000
+    # the same mission from the checkout's simulator: the installed one is the same program
+    ck = tmp_path / "ck.lcmlog"
+    sh([ROOT / "build" / "bin" / "aidnav-sim", "--scenario", "paper", "--duration", "300", "--seed", "3",
+        "-o", ck, "--quiet"])
+    assert ck.read_bytes() == (tmp_path / "m.lcmlog").read_bytes()
+
+
+def test_uninstall_removes_it_all(staged):
+    """(Last: it removes the staged tree the tests above use.)"""
+    dest, _ = staged
     sh(["make", "-C", ROOT, "--no-print-directory", "uninstall", f"DESTDIR={dest}",
-        f"PREFIX={PREFIX}"])
-    left = [p for p in dest.rglob("*") if not p.is_dir()]
+        f"PREFIX={PREFIX}"], env={k: v for k, v in os.environ.items() if k != "VIRTUAL_ENV"})
+    left = [p for p in dest.rglob("*") if not p.is_dir() or p.is_symlink()]
     assert left == []
