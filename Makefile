@@ -58,7 +58,7 @@ help:
 	@for l in $(HELP_LINES); do echo "  $$l" | tr '~' ' '; done
 
 # `make deps`: Debian packages (only the missing ones) and the project .venv.
-deps: $(BUILD)/.deps-apt $(VENV)/.stamp
+deps: $(BUILD)/.deps-apt $(VENV)/.stamp $(VENV)/.checkout-pth
 $(BUILD)/.deps-apt: scripts/deps-apt.sh
 	@mkdir -p $(BUILD)
 	bash scripts/deps-apt.sh
@@ -66,6 +66,13 @@ $(BUILD)/.deps-apt: scripts/deps-apt.sh
 $(VENV)/.stamp: requirements.txt
 	test -x $(VENV)/bin/python || python3 -m venv $(VENV)
 	$(VENV)/bin/pip install --disable-pip-version-check -q -r requirements.txt
+	@touch $@
+# The checkout's package is importable in the project .venv as `aidnav` (its
+# sources and the lcm-gen types under build/), as an editable install would
+# make it, without installing anything: a .pth file.
+$(VENV)/.checkout-pth: $(VENV)/.stamp Makefile
+	@site=$$($(VENV)/bin/python -c 'import sysconfig; print(sysconfig.get_path("purelib"))') && \
+	printf '%s\n' "$(CURDIR)/python" "$(CURDIR)/$(BUILD)/lcmgen/python" > "$$site/aidnav-checkout.pth"
 	@touch $@
 
 # Each suite leaves build/test-results/<name>.txt ("passed N failed M") or a
