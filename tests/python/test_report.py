@@ -5,11 +5,15 @@ Every log is made here, in temporary directories, by the real launchers
 acceptance tests of issue 4 run on fixed seeds and their bounds are the
 issue's, not numbers taken from a run:
   - smoothed heading RMS at least 10x better than the compass (paper Fig. 7);
-  - smoothed per-axis position RMS <= 1.0 m on `paper`;
   - filtered per-axis position RMS <= 2 m after convergence;
   - smoothed equals filtered at the last epoch;
-  - Monte Carlo over 20 seeds: fraction within 1 sigma in [0.60, 0.76] for
-    north, east and heading, and the mean NEES inside its chi-square band.
+  - Monte Carlo over MC_RUNS seeds: fraction within 1 sigma in [0.60, 0.76]
+    for north, east and heading, and the mean NEES inside its chi-square band;
+and the paper's simulated claims of issue 12 over PAPER_SEEDS seeds: filtered
+1-sigma below 2 m after convergence, smoothed sigma never above filtered,
+smoothed heading sigma and RMS more than 10x below the compass's, RMS error
+against RMS sigma inside the band the seeds' standard error allows (and
+within 10 % over the MC_RUNS seeds, as make montecarlo reports).
 """
 import json
 import math
@@ -21,6 +25,7 @@ import sys
 
 import numpy as np
 import pytest
+from scipy import stats
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 BIN = pathlib.Path(os.environ.get("AIDNAV_BIN", ROOT / "build" / "bin"))
@@ -123,22 +128,108 @@ def test_acceptance_smoothed_heading_10x_better_than_compass(paper):
         (s["compass_rms_deg"], s["smoothed"]["rms_heading_deg"])
 
 
-# North on seed 1 is 1.97 m (mean smoothed sigma 1.29 m; over 100 seeds the
-# RMS is 1.41 m north, 1.02 m east): with DESIGN.md's default colored fix
-# error of 1.5 m / 600 s a consistent smoother cannot reach 1.0 m; with
-# 1.0 m it does (1.01 / 0.72 m over 40 seeds).  The criterion and the
-# default model disagree; the issue is reported blocked on it.  strict: the
-# day this passes, the xfail fails and must be removed.
-@pytest.mark.parametrize("axis", [
-    pytest.param("north", marks=pytest.mark.xfail(strict=True, reason=(
-        "issue 4 acceptance 'smoothed RMS <= 1.0 m' is below what DESIGN.md's default "
-        "colored fix error (1.5 m / 600 s) allows; reported blocked"))),
-    "east"])
-def test_acceptance_smoothed_position_rms_at_most_1m(paper, axis):
-    _, s = paper
-    assert s["smoothed"][f"rms_{axis}_m"] <= 1.0, \
-        f"smoothed {axis} RMS {s['smoothed'][f'rms_{axis}_m']} m (mean sigma " \
-        f"{s['smoothed'][f'mean_sigma_{axis}_m']} m)"
+# The paper's simulated claims over PAPER_SEEDS seeds (issue 12 replaces the
+# old "smoothed RMS <= 1.0 m" criterion: with DESIGN.md's colored fix error of
+# 1.5 m / 600 s the optimal smoother cannot reach it -- an independent
+# reference gets 1.2 m too; the paper's 1 m is a real-data figure).
+PAPER_SEEDS = 20
+SETTLE_S = 120.0
+
+
+def _paper_seed(seed, work):
+    """One seed of `paper`: simulate, smooth, and the figures the claims need
+    (report.cli's Mission: the solutions and truth in the smoothed frame)."""
+    from aidnav.report import cli as report
+    d = pathlib.Path(work) / f"s{seed}"
+    d.mkdir()
+    run(BIN / "aidnav-sim", "--scenario", "paper", "--seed", seed, "-o", d / "m.lcmlog", "--quiet")
+    p = run(BIN / "aidnav-smooth", d / "m.lcmlog", "-o", d / "nav.lcmlog", "--quiet", check=False)
+    assert p.returncode in (0, 3), p.stderr          # 3: a gate recovery, said in the verdict
+    m = report.Mission([str(d / "m.lcmlog"), str(d / "nav.lcmlog")], report.read_config(None))
+    fi, sm = m.nav["NAV_FILTERED"], m.nav["NAV_SMOOTHED"]
+    assert np.array_equal(fi.utime, sm.utime)
+    late = m.tsec(fi.utime) >= SETTLE_S
+    out = {"filtered_sigma_max_after_m": float(max(fi.sigma_north[late].max(), fi.sigma_east[late].max())),
+           "compass_sigma_rad": m.compass_sigma,
+           "smoothed_sigma_heading_mean_rad": float(np.mean(sm.sigma_heading))}
+    # smoothed sigma <= filtered sigma at every epoch (sigmas are float64 sqrt of P)
+    out["smoothed_above_filtered"] = int(sum(np.count_nonzero(getattr(sm, k) > getattr(fi, k) * (1 + 1e-12))
+                                             for k in ("sigma_north", "sigma_east", "sigma_heading")))
+    tt = m.truth_arr["utime"].astype(np.int64)
+    ce = nl.wrap_pi(m.compass - nl.interp_angle(tt, m.truth_arr["heading_rad"], m.heading["utime"]))
+    out["compass_sq"], out["compass_n"] = float(np.sum(ce ** 2)), int(len(ce))
+    for sol, nv in (("filtered", fi), ("smoothed", sm)):
+        e = nl.errors(nv, m.truth_arr)
+        for ax in ("north", "east", "heading"):
+            err, sig = getattr(e, ax), getattr(e, "sigma_" + ax)
+            ok = np.isfinite(err)
+            out[f"{sol}_{ax}_e2"] = float(np.sum(err[ok] ** 2))
+            out[f"{sol}_{ax}_s2"] = float(np.sum(sig[ok] ** 2))
+            out[f"{sol}_{ax}_n"] = int(ok.sum())
+    for f in d.iterdir():
+        f.unlink()
+    return out
+
+
+@pytest.fixture(scope="module")
+def paper_seeds(tmp_path_factory):
+    import concurrent.futures as cf
+    work = tmp_path_factory.mktemp("paper-seeds")
+    with cf.ThreadPoolExecutor(max_workers=2) as ex:       # the work is in the subprocesses
+        return list(ex.map(lambda s: _paper_seed(s, work), range(1, PAPER_SEEDS + 1)))
+
+
+def test_paper_filtered_sigma_below_2m_after_convergence(paper_seeds):
+    worst = max(r["filtered_sigma_max_after_m"] for r in paper_seeds)
+    assert worst < 2.0, f"largest filtered north/east 1-sigma after {SETTLE_S:.0f} s: {worst:.3f} m"
+
+
+def test_paper_smoothed_sigma_never_above_filtered(paper_seeds):
+    assert [r["smoothed_above_filtered"] for r in paper_seeds] == [0] * PAPER_SEEDS
+
+
+def test_paper_smoothed_heading_sigma_10x_below_the_compass_sigma(paper_seeds):
+    ratios = [r["compass_sigma_rad"] / r["smoothed_sigma_heading_mean_rad"] for r in paper_seeds]
+    assert min(ratios) > 10.0, f"compass sigma / mean smoothed heading sigma, worst seed: {min(ratios):.2f}"
+
+
+def test_paper_smoothed_heading_rms_10x_below_the_compass_rms(paper_seeds):
+    compass = math.sqrt(sum(r["compass_sq"] for r in paper_seeds) / sum(r["compass_n"] for r in paper_seeds))
+    smoothed = math.sqrt(sum(r["smoothed_heading_e2"] for r in paper_seeds)
+                         / sum(r["smoothed_heading_n"] for r in paper_seeds))
+    assert compass > 10.0 * smoothed, f"compass RMS {math.degrees(compass):.3f} deg, smoothed " \
+                                      f"{math.degrees(smoothed):.4f} deg"
+
+
+def rms_ratio(runs, key):
+    """RMS error / RMS sigma pooled over the runs, and its standard error from
+    the spread between runs (jackknife over seeds: the epochs of one run are
+    not independent -- colored errors with time constants of 600-3600 s)."""
+    def ratio(rs):
+        return math.sqrt(sum(r[key + "_e2"] for r in rs) / sum(r[key + "_s2"] for r in rs))
+    full, n = ratio(runs), len(runs)
+    loo = np.array([ratio(runs[:i] + runs[i + 1:]) for i in range(n)])
+    se = math.sqrt((n - 1) / n * float(np.sum((loo - loo.mean()) ** 2)))
+    return full, se
+
+
+# Band: the six ratios (2 solutions x 3 axes) are tested together at 95 %
+# family-wise, so each at 1 - 0.05/6 (Bonferroni): 1 +- 2.64 standard errors.
+# Measured standard errors over seeds 1-20 (jackknife): north 0.16-0.19,
+# east 0.12-0.13, heading 0.04-0.08 -- one 1600-s run holds only two or three
+# independent samples of the colored fix error (T = 600 s), so a run's ratio
+# spreads from 0.3 to 2.9 and 20 seeds pin the position ratios to +-35 %
+# only; the 100-seed check below is the sharper one.
+RATIO_Z = float(stats.norm.ppf(1 - 0.05 / 6 / 2))
+
+
+@pytest.mark.parametrize("solution", ["filtered", "smoothed"])
+@pytest.mark.parametrize("axis", ["north", "east", "heading"])
+def test_paper_rms_error_matches_rms_sigma_within_the_seeds_error(paper_seeds, solution, axis):
+    r, se = rms_ratio(paper_seeds, f"{solution}_{axis}")
+    assert np.isfinite(se) and se > 0.0, se
+    assert abs(r - 1.0) <= RATIO_Z * se, f"{solution} {axis}: RMS error / RMS sigma {r:.3f} " \
+        f"(standard error over {PAPER_SEEDS} seeds {se:.3f}, band +-{RATIO_Z:.2f} se)"
 
 
 @pytest.mark.parametrize("axis", ["north", "east"])
@@ -355,6 +446,22 @@ def test_acceptance_montecarlo_within_1sigma_fraction(mc, solution, axis):
     for core in s["cores"]:
         f = s["stats"][core][solution][axis]["within_1sigma"]
         assert 0.60 <= f <= 0.76, f"{core} {solution} {axis}: {f:.3f} of the epochs within 1 sigma"
+
+
+@pytest.mark.parametrize("solution", ["filtered", "smoothed"])
+@pytest.mark.parametrize("axis", ["north", "east", "heading"])
+def test_acceptance_montecarlo_rms_error_within_10pct_of_rms_sigma(mc, solution, axis):
+    """Issue 12: over the MC_RUNS seeds of `paper`, RMS error / RMS sigma within
+    10 % of 1 per axis (the table of aidnav-montecarlo says within / NOT within)."""
+    d, s, out = mc
+    for core in s["cores"]:
+        st = s["stats"][core][solution][axis]
+        u = "deg" if axis == "heading" else "m"
+        r = st["rms_error_over_sigma"]
+        assert r == pytest.approx(st[f"rms_error_{u}"] / st[f"rms_sigma_{u}"], rel=1e-3)
+        row = next(line for line in out.splitlines() if line.startswith(f"| {core} | {solution} | {axis} |"))
+        assert f"{r:.3f} {'within' if abs(r - 1) <= 0.10 else 'NOT within'} 10 %" in row
+        assert abs(r - 1.0) <= 0.10, f"{core} {solution} {axis}: RMS error / RMS sigma {r:.3f}"
 
 
 @pytest.mark.parametrize("solution", ["filtered", "smoothed"])

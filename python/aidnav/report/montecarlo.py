@@ -228,6 +228,7 @@ def aggregate(results, n_runs):
                       f"rms_sigma_{unit}": float(np.sqrt(np.mean(S ** 2))) * scale,
                       f"mean_sigma_{unit}": float(np.mean(S)) * scale,
                       f"mean_error_{unit}": float(np.mean(E)) * scale,
+                      "rms_error_over_sigma": float(np.sqrt(np.mean(E ** 2) / np.mean(S ** 2))),
                       "within_1sigma": float(np.mean(np.abs(E) <= S)),
                       "within_1sigma_se": sem(f_run),
                       "mean_nees": mean_nees,
@@ -323,16 +324,18 @@ def table(name, core_stats, n_runs, header):
     lines = [header, "",
              "s.e.: standard error from the spread between runs (the epochs of one run are "
              "correlated); the NEES band is that of one epoch's run average.", "",
-             "| core | solution | axis | RMS error | RMS sigma | within 1 sigma (± s.e.) | mean NEES (± s.e.) | "
-             f"NEES 95 % band | epochs in band |",
-             "|---|---|---|---:|---:|---:|---:|---|---:|"]
+             "| core | solution | axis | RMS error | RMS sigma | RMS error / RMS sigma | within 1 sigma (± s.e.) | "
+             "mean NEES (± s.e.) | NEES 95 % band | epochs in band |",
+             "|---|---|---|---:|---:|---:|---:|---:|---|---:|"]
     for core, st in core_stats.items():
         for sol in SOLUTIONS:
             for ax in AXES:
                 s = st[sol][ax]
                 u = "deg" if ax == "heading" else "m"
                 lines.append(f"| {core} | {sol} | {ax} | {s[f'rms_error_{u}']:.3f} {u} | "
-                             f"{s[f'rms_sigma_{u}']:.3f} {u} | {s['within_1sigma']:.3f} ± {s['within_1sigma_se'] or 0:.3f} | "
+                             f"{s[f'rms_sigma_{u}']:.3f} {u} | {s['rms_error_over_sigma']:.3f} "
+                             f"{'within' if abs(s['rms_error_over_sigma'] - 1) <= 0.10 else 'NOT within'} 10 % | "
+                             f"{s['within_1sigma']:.3f} ± {s['within_1sigma_se'] or 0:.3f} | "
                              f"{s['mean_nees']:.3f} ± {s['mean_nees_se'] or 0:.3f} | [{lo:.2f}, {hi:.2f}] "
                              f"{'in' if s['mean_nees_in_band'] else 'OUT'} | "
                              f"{s['epochs_nees_in_band']:.2f} |")
