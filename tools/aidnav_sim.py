@@ -225,8 +225,7 @@ def parse(argv):
     if not args.output:
         p.error("-o OUT.lcmlog is required")
     if args.duration is not None and args.duration > MAX_DURATION_S:
-        p.error(f"--duration {args.duration:g}: at most {MAX_DURATION_S:.0f} s (4 days; the truth is "
-                "held in memory, about 1.4 GB per simulated day)")
+        p.error(f"--duration {args.duration:g}: at most {MAX_DURATION_S:.0f} s (4 days)")
     if args.vessel_log and os.path.abspath(args.vessel_log) == os.path.abspath(args.output):
         p.error("--vessel-log must differ from -o")
     if not (-85.0 <= args.latitude <= 85.0):
@@ -292,20 +291,22 @@ def main(argv=None) -> int:
         if not os.path.isdir(d):
             print(f"aidnav-sim: {path}: directory {d} does not exist", file=sys.stderr)
             return 1
-    res = core.simulate(plan, model, seed=args.seed, start_us=args.start,
-                        lat0_deg=args.latitude, lon0_deg=args.longitude,
-                        declination_deg=args.declination, geodesy=args.geodesy,
-                        progress=progress)
-    applied = []
-    if faults.any():
-        try:
-            applied = core.apply_faults(res, faults)
-        except core.FaultError as e:
-            if show:
-                sys.stderr.write("\n")
-            p.error(str(e))
+    # Generated and written chunk by chunk (memory flat whatever the duration);
+    # the faults are planned on the mission's utimes first, so a fault that
+    # cannot be applied is a usage error before anything is written.
     try:
-        counts = core.write_logs(res, args.output, args.vessel_log, progress=progress)
+        stream = core.SimStream(plan, model, seed=args.seed, start_us=args.start,
+                                lat0_deg=args.latitude, lon0_deg=args.longitude,
+                                declination_deg=args.declination, geodesy=args.geodesy)
+    except ValueError as e:          # a duration below one 50 Hz step
+        p.error(str(e))
+    fstream = core.FaultStream(faults, args.start)
+    try:
+        applied = fstream.prepare(stream.utimes())
+    except core.FaultError as e:
+        p.error(str(e))
+    try:
+        counts = core.run_to_logs(stream, fstream, args.output, args.vessel_log, progress=progress)
     except (OSError, IOError) as e:
         if show:
             sys.stderr.write("\n")

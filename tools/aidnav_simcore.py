@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -200,14 +201,27 @@ def tones(rng: np.random.Generator, t: np.ndarray, rms: float, periods):
     """Sea-state-like oscillation: a sum of sines with random phases and
     periods drawn around `periods`, scaled to the given rms.  Returns value
     and its analytic derivative."""
-    x = np.zeros_like(t); xd = np.zeros_like(t)
+    return tones_eval(tones_draw(rng, rms, periods), t)
+
+
+def tones_draw(rng: np.random.Generator, rms: float, periods):
+    """The random part of tones(): (amplitude, [(omega, phase), ...]), drawn
+    once, so that tones_eval() can be evaluated on any piece of the time axis."""
     if rms == 0.0:
-        return x, xd
-    n = len(periods)
-    amp = rms * math.sqrt(2.0 / n)
+        return 0.0, []
+    amp = rms * math.sqrt(2.0 / len(periods))
+    out = []
     for p in periods:
         w = 2.0 * np.pi / (p * rng.uniform(0.85, 1.15))
         ph = rng.uniform(0.0, 2.0 * np.pi)
+        out.append((w, ph))
+    return amp, out
+
+
+def tones_eval(params, t: np.ndarray):
+    amp, wph = params
+    x = np.zeros_like(t); xd = np.zeros_like(t)
+    for w, ph in wph:
         x += amp * np.sin(w * t + ph)
         xd += amp * w * np.cos(w * t + ph)
     return x, xd
@@ -420,6 +434,17 @@ class SimResult:
     info: dict
 
 
+def _cat_records(parts: list) -> np.ndarray:
+    """np.concatenate for LCM records, keeping their (big-endian) dtype: numpy
+    promotes structured dtypes to native byte order when it concatenates."""
+    out = np.empty(sum(len(p) for p in parts), dtype=parts[0].dtype)
+    i = 0
+    for p in parts:
+        out[i:i + len(p)] = p
+        i += len(p)
+    return out
+
+
 def _windows_mask(t, windows):
     m = np.zeros(t.shape, dtype=bool)
     for s, d in windows:
@@ -427,10 +452,114 @@ def _windows_mask(t, windows):
     return m
 
 
-def simulate(plan: Plan, model: ErrorModel, *, seed: int, start_us: int,
-             lat0_deg: float, lon0_deg: float, declination_deg: float = 0.0,
-             geodesy: str = "plane", progress=None) -> SimResult:
-    """Truth on the 50 Hz grid and every sensor's samples.
+# Truth and sensors are generated in chunks of this many seconds (whole
+# seconds: every channel's sampling phase is then the same in every chunk) and
+# written as they are made, so memory does not grow with the duration.  The
+# chunking does not change a byte of the output (tests/python/test_sim.py runs
+# the same mission with 1 s chunks); AIDNAV_SIM_CHUNK_S overrides it for that
+# test only.
+CHUNK_S = 600
+
+
+def chunk_seconds() -> int:
+    v = os.environ.get("AIDNAV_SIM_CHUNK_S")
+    if not v:
+        return CHUNK_S
+    if not v.isdigit() or int(v) < 1:
+        raise ValueError(f"AIDNAV_SIM_CHUNK_S={v!r}: a whole number of seconds >= 1")
+    return int(v)
+
+
+def _clone_advanced(rng: np.random.Generator, count: int) -> np.random.Generator:
+    """A generator whose stream starts `count` standard normals after rng's.
+
+    One draw of shape (2, n) (or two draws of n in a row) puts the second row
+    n normals into the stream; the ziggurat takes a variable number of words
+    per normal, so the only way there is to draw them (in blocks, discarded)."""
+    g = np.random.Generator(type(rng.bit_generator)())
+    g.bit_generator.state = rng.bit_generator.state
+    left = count
+    buf = np.empty(min(count, 1 << 18))
+    while left > 0:
+        m = min(left, len(buf))
+        g.standard_normal(out=buf[:m])
+        left -= m
+    return g
+
+
+class _Markov:
+    """markov1() delivered piece by piece: the same numbers as one call of
+    markov1(rng, n, dt, sigma, tau, size) for the whole mission (the
+    recursion's state is carried by lfilter's zi, each row's normals come from
+    its own position in rng's stream)."""
+
+    def __init__(self, rng, n, dt, sigma, tau, size=None):
+        self.rows = size
+        self.zero = n == 0 or sigma == 0.0
+        if self.zero:
+            return
+        self.a = math.exp(-dt / tau)
+        self.b = sigma * math.sqrt(-math.expm1(-2.0 * dt / tau))
+        self.sigma = sigma
+        self.gens = [rng] if size is None else [rng] + [_clone_advanced(rng, r * n)
+                                                      for r in range(1, size)]
+        self.zi = np.zeros(1 if size is None else (size, 1))
+        self.first = True
+
+    def take(self, m: int) -> np.ndarray:
+        shape = (m,) if self.rows is None else (self.rows, m)
+        if self.zero:
+            return np.zeros(shape)
+        if self.rows is None:
+            x = self.gens[0].standard_normal(m)
+        else:
+            x = np.stack([g.standard_normal(m) for g in self.gens])
+        if self.first:
+            x[..., 1:] *= self.b
+            x[..., 0] *= self.sigma
+            self.first = False
+        else:
+            x *= self.b
+        from scipy.signal import lfilter
+        y, self.zi = lfilter([1.0], [1.0, -self.a], x, axis=-1, zi=self.zi)
+        return y
+
+
+class _Trapz:
+    """The running trapezoidal integral concatenate(([0], cumsum(0.5 (x[1:] +
+    x[:-1]) dt))) of a whole-mission array, delivered piece by piece with the
+    same additions in the same order (cumsum is sequential)."""
+
+    def __init__(self, dt):
+        self.dt = dt
+        self.last = None        # the previous piece's last x
+        self.acc = None         # the sum so far (None: no increment summed yet)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        dt = self.dt
+        if self.last is None:
+            s = np.concatenate(([0.0], np.cumsum(0.5 * (x[1:] + x[:-1]) * dt)))
+            summed = len(x) > 1
+        else:
+            xx = np.concatenate(([self.last], x))
+            inc = 0.5 * (xx[1:] + xx[:-1]) * dt
+            s = np.cumsum(inc) if self.acc is None else np.cumsum(np.concatenate(([self.acc], inc)))[1:]
+            summed = True
+        self.last = x[-1]
+        if summed:
+            self.acc = s[-1]
+        return s
+
+
+class SimStream:
+    """Truth on the 50 Hz grid and every sensor's samples, chunk by chunk.
+
+    Iterating yields, per chunk of the mission (chunk_s seconds of the base
+    grid, the last one shorter), a dict name -> Channel holding that chunk's
+    samples of every channel (POSITION_FIX: the fixes whose utime is in the
+    chunk; they arrive later, see event_us).  Every random stream and
+    recursive state is carried across chunks, so the concatenated chunks are
+    the same numbers whatever chunk_s is.  `info` is complete from the start.
 
     geodesy "plane": latitude/longitude are the exact inverse of docs/MODEL.md
     §8 (north/east metres from the origin with the WGS-84 radii at the origin),
@@ -439,235 +568,334 @@ def simulate(plan: Plan, model: ErrorModel, *, seed: int, start_us: int,
     (h = -depth); north_m/east_m are then §8 of that lat/lon, which reveals the
     flat-frame approximation of the filter on large surveys.
     """
-    import aidnav
-    say = progress or (lambda msg: None)
-    # Independent random streams per component: switching one option on does
-    # not change the others (same seed -> same errors in paper and dropout).
-    ss = np.random.SeedSequence(seed)
-    (r_motion, r_vessel, r_fixc, r_fixw, r_compc, r_compw, r_gyro, r_arw, r_rp,
-     r_dvl, r_depth, r_outl, r_delay, r_garbage) = [np.random.default_rng(s) for s in ss.spawn(14)]
 
-    n = int(round(plan.duration_s * 1e6 / BASE_US))
-    if n < 1:
-        raise ValueError("duration shorter than one base step")
-    dt = BASE_US * 1e-6
-    k = np.arange(n, dtype=np.int64)
-    t = k * dt
-    u = plan.speed_m_s
+    def __init__(self, plan: Plan, model: ErrorModel, *, seed: int, start_us: int,
+                 lat0_deg: float, lon0_deg: float, declination_deg: float = 0.0,
+                 geodesy: str = "plane", chunk_s: int | None = None):
+        import aidnav
+        if geodesy not in ("plane", "ellipsoid"):
+            raise ValueError(f"unknown geodesy {geodesy!r}")
+        self.plan, self.model, self.start_us = plan, model, start_us
+        self.lat0_deg, self.lon0_deg = lat0_deg, lon0_deg
+        self.declination_deg, self.geodesy = declination_deg, geodesy
+        self.chunk_n = (chunk_seconds() if chunk_s is None else int(chunk_s)) * 1_000_000 // BASE_US
+        if self.chunk_n % 50:
+            raise ValueError("chunk_s must be a whole number of seconds")
+        self.n = n = int(round(plan.duration_s * 1e6 / BASE_US))
+        if n < 1:
+            raise ValueError("duration shorter than one base step")
+        self.P = {name: LcmPacker(cls) for name, cls in (
+            ("NAV_TRUTH", aidnav.nav_t), ("ATTITUDE", aidnav.attitude_t),
+            ("HEADING", aidnav.heading_t), ("DVL", aidnav.dvl_t),
+            ("DEPTH", aidnav.depth_t), ("POSITION_FIX", aidnav.position_fix_t))}
+        dt = BASE_US * 1e-6
+        # Independent random streams per component: switching one option on does
+        # not change the others (same seed -> same errors in paper and dropout).
+        ss = np.random.SeedSequence(seed)
+        (r_motion, r_vessel, r_fixc, r_fixw, r_compc, r_compw, r_gyro, r_arw, r_rp,
+         r_dvl, r_depth, r_outl, r_delay, r_garbage) = [np.random.default_rng(s) for s in ss.spawn(14)]
+        self.r_compw, self.r_arw, self.r_dvl, self.r_depth = r_compw, r_arw, r_dvl, r_depth
+        self.r_delay, self.r_garbage = r_delay, r_garbage
+        # the draws made once (in the order of the whole-mission simulator)
+        self.yaw_p = tones_draw(r_motion, math.radians(model.yaw_amp_deg), (40.0, 65.0))
+        self.pitch_p = tones_draw(r_motion, math.radians(model.pitch_amp_deg), (9.0, 14.0))
+        self.roll_p = tones_draw(r_motion, math.radians(model.roll_amp_deg), (7.0, 10.0, 13.0))
+        self.vessel_p = (r_vessel.uniform(900, 1500), r_vessel.uniform(0, 2 * np.pi))
+        # (the vessel's bearing draws came next; it is not used and r_vessel is not drawn again)
+        # the recursive colored errors
+        self.gyro = _Markov(r_gyro, n, dt, math.radians(model.gyro_colored_deg_h) / 3600.0, model.gyro_tau_s)
+        self.compass = _Markov(r_compc, n, dt, math.radians(model.compass_colored_deg), model.compass_tau_s)
+        self.fixc = _Markov(r_fixc, n, dt, model.fix_colored_m, model.fix_tau_s, size=2)
+        # streams drawn as two consecutive blocks: the second block's own generator
+        n_att = len(range(*slice(SCHEDULE["ATTITUDE"][1], None, SCHEDULE["ATTITUDE"][0]).indices(n)))
+        per, ph = SCHEDULE["POSITION_FIX"]
+        n_fix = len(range(ph, n, per))
+        self.r_roll, self.r_pitch = r_rp, _clone_advanced(r_rp, n_att)
+        self.r_fixwN, self.r_fixwE = r_fixw, _clone_advanced(r_fixw, n_fix)
+        # gross outliers: chosen among all the kept fixes of the mission, up front
+        kf = np.arange(ph, n, per, dtype=np.int64)
+        keep = ~_windows_mask(kf * dt, plan.fix_dropouts)
+        n_keep = int(keep.sum())
+        n_out = int(round(plan.outlier_fraction * n_keep))
+        outlier = np.zeros(n_fix, dtype=bool)
+        self.out_idx = np.zeros(0, dtype=np.int64)
+        if n_out:
+            idx = r_outl.choice(np.flatnonzero(keep), size=n_out, replace=False)
+            outlier[idx] = True
+            mag = r_outl.uniform(model.outlier_min_m, model.outlier_max_m, n_out)
+            ang = r_outl.uniform(0.0, 2.0 * np.pi, n_out)
+            order = np.argsort(idx, kind="stable")
+            self.out_idx = idx[order]
+            self.out_dN = (mag * np.cos(ang))[order]
+            self.out_dE = (mag * np.sin(ang))[order]
+        self.info = dict(n_base=n, fixes=n_keep, fixes_dropped=n_fix - n_keep, outliers=n_out,
+                         outlier_utimes=(start_us + kf * BASE_US)[outlier].tolist())
+        self._started = False
 
-    say("truth")
-    # --- attitude and heading (analytic derivatives) ---
-    h_ramp, h_rate, h_acc = plan.heading.eval(t)
-    yaw_w, yaw_wd = tones(r_motion, t, math.radians(model.yaw_amp_deg), (40.0, 65.0))
-    psi = plan.heading0_rad + h_ramp + yaw_w
-    psid = h_rate + yaw_wd
-    del h_ramp, yaw_w, yaw_wd
-    # depth profile and its rates
-    z_ramp, z_rate, z_acc = plan.depth.eval(t)
-    if plan.depth_wave_m:
-        w = 2.0 * np.pi / plan.depth_wave_period_s
-        z_ramp = z_ramp + plan.depth_wave_m * np.sin(w * t)
-        z_rate = z_rate + plan.depth_wave_m * w * np.cos(w * t)
-        z_acc = z_acc - plan.depth_wave_m * w * w * np.sin(w * t)
-    depth = plan.depth0_m + z_ramp
-    del z_ramp
-    # pitch: along the flight path (diving = bow down) plus oscillation
-    pitch_path = -np.arctan2(z_rate, u)
-    pitch_pathd = -(z_acc * u) / (u * u + z_rate * z_rate)
-    p_w, p_wd = tones(r_motion, t, math.radians(model.pitch_amp_deg), (9.0, 14.0))
-    theta = pitch_path + p_w
-    thetad = pitch_pathd + p_wd
-    del pitch_path, pitch_pathd, p_w, p_wd, z_acc
-    # roll: coordinated-turn bank (into the turn) plus sea-state-like oscillation
-    bank = np.arctan(u * h_rate / GRAVITY)
-    bankd = (u * h_acc / GRAVITY) / (1.0 + (u * h_rate / GRAVITY) ** 2)
-    r_w, r_wd = tones(r_motion, t, math.radians(model.roll_amp_deg), (7.0, 10.0, 13.0))
-    phi = bank + r_w
-    phid = bankd + r_wd
-    del bank, bankd, r_w, r_wd, h_rate, h_acc
+    def chunks_k(self):
+        """The base-grid index ranges [k0, k1) of the chunks."""
+        for k0 in range(0, self.n, self.chunk_n):
+            yield k0, min(k0 + self.chunk_n, self.n)
 
-    # --- velocity over ground (NED) and position ---
-    vN = u * np.cos(psi)
-    vE = u * np.sin(psi)
-    vD = z_rate
-    north = np.concatenate(([0.0], np.cumsum(0.5 * (vN[1:] + vN[:-1]) * dt)))
-    east = np.concatenate(([0.0], np.cumsum(0.5 * (vE[1:] + vE[:-1]) * dt)))
-    lat0, lon0 = math.radians(lat0_deg), math.radians(lon0_deg)
-    RM0, RN0 = wgs84_radii(lat0)
-    h = -depth
-    if geodesy == "plane":
-        lat = lat0 + north / RM0
-        lon = lon0 + east / (RN0 * math.cos(lat0))
-    elif geodesy == "ellipsoid":
-        lat = lat0 + north / RM0
-        for _ in range(2):                      # fixed point: radii at the current latitude
+    def utimes(self):
+        """Per chunk, name -> the true utimes of every sensor channel (no
+        random draws: what the faults are planned on before the run)."""
+        dt = BASE_US * 1e-6
+        for k0, k1 in self.chunks_k():
+            k = np.arange(k0, k1, dtype=np.int64)
+            utime = self.start_us + k * BASE_US
+            out = {}
+            for c in FAULT_CHANNELS:
+                per, ph = SCHEDULE[c]
+                out[c] = utime[ph::per]
+            per, ph = SCHEDULE["POSITION_FIX"]
+            out["POSITION_FIX"] = out["POSITION_FIX"][~_windows_mask((k * dt)[ph::per], self.plan.fix_dropouts)]
+            yield out
+
+    def __iter__(self):
+        if self._started:
+            raise RuntimeError("a SimStream runs once")
+        self._started = True
+        plan, model = self.plan, self.model
+        u = plan.speed_m_s
+        dt = BASE_US * 1e-6
+        lat0, lon0 = math.radians(self.lat0_deg), math.radians(self.lon0_deg)
+        RM0, RN0 = wgs84_radii(lat0)
+        trap_n, trap_e = _Trapz(dt), _Trapz(dt)
+        trap_lat = [_Trapz(dt), _Trapz(dt)]
+        trap_lon = _Trapz(dt)
+        q_psi = (math.radians(model.gyro_arw_deg_rth)) ** 2 / 3600.0        # rad^2/s
+        rp_sigma = math.radians(model.rp_white_deg)
+        P = self.P
+        sel = {c: slice(ph, None, per) for c, (per, ph) in SCHEDULE.items()}
+        fix_pos = 0                   # global index of the chunk's first fix (before dropouts)
+        recv_max = None               # the fixes' reception times so far (kept in utime order)
+        for k0, k1 in self.chunks_k():
+            m = k1 - k0
+            k = np.arange(k0, k1, dtype=np.int64)
+            t = k * dt
+
+            # --- attitude and heading (analytic derivatives) ---
+            h_ramp, h_rate, h_acc = plan.heading.eval(t)
+            yaw_w, yaw_wd = tones_eval(self.yaw_p, t)
+            psi = plan.heading0_rad + h_ramp + yaw_w
+            psid = h_rate + yaw_wd
+            del h_ramp, yaw_w, yaw_wd
+            # depth profile and its rates
+            z_ramp, z_rate, z_acc = plan.depth.eval(t)
+            if plan.depth_wave_m:
+                w = 2.0 * np.pi / plan.depth_wave_period_s
+                z_ramp = z_ramp + plan.depth_wave_m * np.sin(w * t)
+                z_rate = z_rate + plan.depth_wave_m * w * np.cos(w * t)
+                z_acc = z_acc - plan.depth_wave_m * w * w * np.sin(w * t)
+            depth = plan.depth0_m + z_ramp
+            del z_ramp
+            # pitch: along the flight path (diving = bow down) plus oscillation
+            pitch_path = -np.arctan2(z_rate, u)
+            pitch_pathd = -(z_acc * u) / (u * u + z_rate * z_rate)
+            p_w, p_wd = tones_eval(self.pitch_p, t)
+            theta = pitch_path + p_w
+            thetad = pitch_pathd + p_wd
+            del pitch_path, pitch_pathd, p_w, p_wd, z_acc
+            # roll: coordinated-turn bank (into the turn) plus sea-state-like oscillation
+            bank = np.arctan(u * h_rate / GRAVITY)
+            bankd = (u * h_acc / GRAVITY) / (1.0 + (u * h_rate / GRAVITY) ** 2)
+            r_w, r_wd = tones_eval(self.roll_p, t)
+            phi = bank + r_w
+            phid = bankd + r_wd
+            del bank, bankd, r_w, r_wd, h_rate, h_acc
+
+            # --- velocity over ground (NED) and position ---
+            vN = u * np.cos(psi)
+            vE = u * np.sin(psi)
+            vD = z_rate
+            north = trap_n(vN)
+            east = trap_e(vE)
+            h = -depth
+            if self.geodesy == "plane":
+                lat = lat0 + north / RM0
+                lon = lon0 + east / (RN0 * math.cos(lat0))
+            else:
+                lat = lat0 + north / RM0
+                for it in range(2):                 # fixed point: radii at the current latitude
+                    RM, RN = wgs84_radii(lat)
+                    dlat = vN / (RM + h)
+                    lat = lat0 + trap_lat[it](dlat)
+                RM, RN = wgs84_radii(lat)
+                dlon = vE / ((RN + h) * np.cos(lat))
+                lon = lon0 + trap_lon(dlon)
+                north = (lat - lat0) * RM0          # MODEL.md §8 of the true lat/lon
+                east = wrap_pi(lon - lon0) * RN0 * math.cos(lat0)
             RM, RN = wgs84_radii(lat)
-            dlat = vN / (RM + h)
-            lat = lat0 + np.concatenate(([0.0], np.cumsum(0.5 * (dlat[1:] + dlat[:-1]) * dt)))
-        RM, RN = wgs84_radii(lat)
-        dlon = vE / ((RN + h) * np.cos(lat))
-        lon = lon0 + np.concatenate(([0.0], np.cumsum(0.5 * (dlon[1:] + dlon[:-1]) * dt)))
-        north = (lat - lat0) * RM0              # MODEL.md §8 of the true lat/lon
-        east = wrap_pi(lon - lon0) * RN0 * math.cos(lat0)
-    else:
-        raise ValueError(f"unknown geodesy {geodesy!r}")
-    RM, RN = wgs84_radii(lat)
 
-    # --- body rates relative inertial space ---
-    # omega_nb^b from the Euler rates (ZYX), then + R_nb^T (w_ie^n + w_en^n)
-    sphi, cphi = np.sin(phi), np.cos(phi)
-    sth, cth = np.sin(theta), np.cos(theta)
-    p_nb = phid - psid * sth
-    q_nb = thetad * cphi + psid * sphi * cth
-    r_nb = -thetad * sphi + psid * cphi * cth
-    del phid, thetad
-    wN = OMEGA_E * np.cos(lat) + vE / (RN + h)
-    wE = -vN / (RM + h)
-    wD = -OMEGA_E * np.sin(lat) - vE * np.tan(lat) / (RN + h)
-    ex, ey, ez = ned_to_body(wN, wE, wD, phi, theta, psi)
-    del wN, wE, wD
-    # gyro error on the Euler heading rate (what the filter models as b_g):
-    # e_b = e_psi [-sin(theta), sin(phi) cos(theta), cos(phi) cos(theta)] changes
-    # psi_dot = (w_y sin(phi) + w_z cos(phi)) / cos(theta) by exactly e_psi and
-    # leaves roll and pitch rates alone.
-    b_g = markov1(r_gyro, n, dt, math.radians(model.gyro_colored_deg_h) / 3600.0, model.gyro_tau_s)
-    q_psi = (math.radians(model.gyro_arw_deg_rth)) ** 2 / 3600.0        # rad^2/s
-    e_psi = b_g + r_arw.standard_normal(n) * math.sqrt(q_psi / dt)
-    rate_x = p_nb + ex - e_psi * sth
-    rate_y = q_nb + ey + e_psi * sphi * cth
-    rate_z = r_nb + ez + e_psi * cphi * cth
-    del p_nb, q_nb, r_nb, ex, ey, ez, e_psi, sphi, cphi, sth, cth
+            # --- body rates relative inertial space ---
+            # omega_nb^b from the Euler rates (ZYX), then + R_nb^T (w_ie^n + w_en^n)
+            sphi, cphi = np.sin(phi), np.cos(phi)
+            sth, cth = np.sin(theta), np.cos(theta)
+            p_nb = phid - psid * sth
+            q_nb = thetad * cphi + psid * sphi * cth
+            r_nb = -thetad * sphi + psid * cphi * cth
+            del phid, thetad
+            wN = OMEGA_E * np.cos(lat) + vE / (RN + h)
+            wE = -vN / (RM + h)
+            wD = -OMEGA_E * np.sin(lat) - vE * np.tan(lat) / (RN + h)
+            ex, ey, ez = ned_to_body(wN, wE, wD, phi, theta, psi)
+            del wN, wE, wD
+            # gyro error on the Euler heading rate (what the filter models as b_g):
+            # e_b = e_psi [-sin(theta), sin(phi) cos(theta), cos(phi) cos(theta)] changes
+            # psi_dot = (w_y sin(phi) + w_z cos(phi)) / cos(theta) by exactly e_psi and
+            # leaves roll and pitch rates alone.
+            b_g = self.gyro.take(m)
+            e_psi = b_g + self.r_arw.standard_normal(m) * math.sqrt(q_psi / dt)
+            rate_x = p_nb + ex - e_psi * sth
+            rate_y = q_nb + ey + e_psi * sphi * cth
+            rate_z = r_nb + ez + e_psi * cphi * cth
+            del p_nb, q_nb, r_nb, ex, ey, ez, e_psi, sphi, cphi, sth, cth
 
-    # --- colored errors on the base grid ---
-    c_psi = markov1(r_compc, n, dt, math.radians(model.compass_colored_deg), model.compass_tau_s)
-    for ts, step in plan.compass_steps:
-        c_psi = c_psi + np.where(t >= ts, step, 0.0)
-    c_fix = markov1(r_fixc, n, dt, model.fix_colored_m, model.fix_tau_s, size=2)
+            # --- colored errors on the base grid ---
+            c_psi = self.compass.take(m)
+            for ts, step in plan.compass_steps:
+                c_psi = c_psi + np.where(t >= ts, step, 0.0)
+            c_fix = self.fixc.take(m)
 
-    # --- vessel (follows the vehicle loosely) and slant range ---
-    rmid = 0.5 * (model.vessel_range_min_m + model.vessel_range_max_m)
-    ramp_ = 0.5 * (model.vessel_range_max_m - model.vessel_range_min_m)
-    rng_h = rmid + ramp_ * np.sin(2 * np.pi * t / r_vessel.uniform(900, 1500) + r_vessel.uniform(0, 2 * np.pi))
-    brg = r_vessel.uniform(0, 2 * np.pi) + 1.5 * np.sin(2 * np.pi * t / r_vessel.uniform(2500, 3500)
-                                                       + r_vessel.uniform(0, 2 * np.pi))
-    slant = np.sqrt(rng_h ** 2 + (depth - model.transducer_depth_m) ** 2)
-    del rng_h, brg
+            # --- vessel (follows the vehicle loosely) and slant range ---
+            rmid = 0.5 * (model.vessel_range_min_m + model.vessel_range_max_m)
+            ramp_ = 0.5 * (model.vessel_range_max_m - model.vessel_range_min_m)
+            rng_h = rmid + ramp_ * np.sin(2 * np.pi * t / self.vessel_p[0] + self.vessel_p[1])
+            slant = np.sqrt(rng_h ** 2 + (depth - model.transducer_depth_m) ** 2)
+            del rng_h
 
-    utime = start_us + k * BASE_US
-    sel = {c: slice(ph, None, per) for c, (per, ph) in SCHEDULE.items()}
-    chans = {}
-    P = {name: LcmPacker(cls) for name, cls in (
-        ("NAV_TRUTH", aidnav.nav_t), ("ATTITUDE", aidnav.attitude_t),
-        ("HEADING", aidnav.heading_t), ("DVL", aidnav.dvl_t),
-        ("DEPTH", aidnav.depth_t), ("POSITION_FIX", aidnav.position_fix_t))}
-    rp_sigma = math.radians(model.rp_white_deg)
+            utime = self.start_us + k * BASE_US
+            chans = {}
 
-    say("sensors")
-    # ATTITUDE (50 Hz)
-    s = sel["ATTITUDE"]
-    a = P["ATTITUDE"].empty(len(utime[s]))
-    a["utime"] = utime[s]
-    a["roll_rad"] = phi[s] + r_rp.standard_normal(len(a)) * rp_sigma
-    a["pitch_rad"] = theta[s] + r_rp.standard_normal(len(a)) * rp_sigma
-    a["rate_rad_s"] = np.stack([rate_x[s], rate_y[s], rate_z[s]], axis=1)
-    chans["ATTITUDE"] = Channel("ATTITUDE", a["utime"].astype(np.int64), a, P["ATTITUDE"])
-    del rate_x, rate_y, rate_z
+            # ATTITUDE (50 Hz)
+            s = sel["ATTITUDE"]
+            a = P["ATTITUDE"].empty(len(utime[s]))
+            a["utime"] = utime[s]
+            a["roll_rad"] = phi[s] + self.r_roll.standard_normal(len(a)) * rp_sigma
+            a["pitch_rad"] = theta[s] + self.r_pitch.standard_normal(len(a)) * rp_sigma
+            a["rate_rad_s"] = np.stack([rate_x[s], rate_y[s], rate_z[s]], axis=1)
+            chans["ATTITUDE"] = Channel("ATTITUDE", a["utime"].astype(np.int64), a, P["ATTITUDE"])
+            del rate_x, rate_y, rate_z
 
-    # HEADING (10 Hz), magnetic: true = magnetic + declination
-    s = sel["HEADING"]
-    hh = P["HEADING"].empty(len(utime[s]))
-    hh["utime"] = utime[s]
-    hh["heading_rad"] = wrap_2pi(psi[s] - math.radians(declination_deg) + c_psi[s]
-                                 + r_compw.standard_normal(len(hh)) * math.radians(model.compass_white_deg))
-    chans["HEADING"] = Channel("HEADING", hh["utime"].astype(np.int64), hh, P["HEADING"])
+            # HEADING (10 Hz), magnetic: true = magnetic + declination
+            s = sel["HEADING"]
+            hh = P["HEADING"].empty(len(utime[s]))
+            hh["utime"] = utime[s]
+            hh["heading_rad"] = wrap_2pi(psi[s] - math.radians(self.declination_deg) + c_psi[s]
+                                         + self.r_compw.standard_normal(len(hh))
+                                         * math.radians(model.compass_white_deg))
+            chans["HEADING"] = Channel("HEADING", hh["utime"].astype(np.int64), hh, P["HEADING"])
 
-    # DVL (5 Hz), body velocity over ground
-    s = sel["DVL"]
-    td = t[s]
-    vb = np.stack(ned_to_body(vN[s], vE[s], vD[s], phi[s], theta[s], psi[s]), axis=1)
-    vb += r_dvl.standard_normal(vb.shape) * model.dvl_white_m_s
-    lost = _windows_mask(td, plan.dvl_losses)
-    if lost.any():
-        vb[lost] = r_garbage.standard_normal((int(lost.sum()), 3)) * model.dvl_garbage_m_s
-    dv = P["DVL"].empty(len(td))
-    dv["utime"] = utime[s]
-    dv["velocity_m_s"] = vb
-    dv["bottom_lock"] = (~lost).astype(np.int8)
-    chans["DVL"] = Channel("DVL", dv["utime"].astype(np.int64), dv, P["DVL"])
+            # DVL (5 Hz), body velocity over ground
+            s = sel["DVL"]
+            td = t[s]
+            vb = np.stack(ned_to_body(vN[s], vE[s], vD[s], phi[s], theta[s], psi[s]), axis=1)
+            vb += self.r_dvl.standard_normal(vb.shape) * model.dvl_white_m_s
+            lost = _windows_mask(td, plan.dvl_losses)
+            if lost.any():
+                vb[lost] = self.r_garbage.standard_normal((int(lost.sum()), 3)) * model.dvl_garbage_m_s
+            dv = P["DVL"].empty(len(td))
+            dv["utime"] = utime[s]
+            dv["velocity_m_s"] = vb
+            dv["bottom_lock"] = (~lost).astype(np.int8)
+            chans["DVL"] = Channel("DVL", dv["utime"].astype(np.int64), dv, P["DVL"])
 
-    # DEPTH (1 Hz)
-    s = sel["DEPTH"]
-    de = P["DEPTH"].empty(len(utime[s]))
-    de["utime"] = utime[s]
-    de["depth_m"] = depth[s] + r_depth.standard_normal(len(de)) * model.depth_white_m
-    chans["DEPTH"] = Channel("DEPTH", de["utime"].astype(np.int64), de, P["DEPTH"])
+            # DEPTH (1 Hz)
+            s = sel["DEPTH"]
+            de = P["DEPTH"].empty(len(utime[s]))
+            de["utime"] = utime[s]
+            de["depth_m"] = depth[s] + self.r_depth.standard_normal(len(de)) * model.depth_white_m
+            chans["DEPTH"] = Channel("DEPTH", de["utime"].astype(np.int64), de, P["DEPTH"])
 
-    # POSITION_FIX (1 Hz) minus dropouts, with gross outliers
-    s = sel["POSITION_FIX"]
-    tf = t[s]
-    sig = model.fix_white_sigma(slant[s])
-    wN_ = r_fixw.standard_normal(len(tf)) * sig
-    wE_ = r_fixw.standard_normal(len(tf)) * sig
-    dN = c_fix[0][s] + wN_
-    dE = c_fix[1][s] + wE_
-    keep = ~_windows_mask(tf, plan.fix_dropouts)
-    n_out = int(round(plan.outlier_fraction * int(keep.sum())))
-    outlier = np.zeros(len(tf), dtype=bool)
-    if n_out:
-        idx = r_outl.choice(np.flatnonzero(keep), size=n_out, replace=False)
-        outlier[idx] = True
-        mag = r_outl.uniform(model.outlier_min_m, model.outlier_max_m, n_out)
-        ang = r_outl.uniform(0.0, 2.0 * np.pi, n_out)
-        dN[idx] += mag * np.cos(ang)
-        dE[idx] += mag * np.sin(ang)
-    latf, hf = lat[s], h[s]
-    if geodesy == "plane":
-        fix_lat = lat0 + (north[s] + dN) / RM0
-        fix_lon = lon0 + (east[s] + dE) / (RN0 * math.cos(lat0))
-    else:
-        fix_lat = latf + dN / (RM[s] + hf)
-        fix_lon = lon[s] + dE / ((RN[s] + hf) * np.cos(latf))
-    fx = P["POSITION_FIX"].empty(int(keep.sum()))
-    fx["utime"] = utime[s][keep]
-    fx["latitude_deg"] = np.degrees(fix_lat[keep])
-    fx["longitude_deg"] = np.degrees(fix_lon[keep])
-    fx["depth_m"] = depth[s][keep]
-    fx["slant_range_m"] = slant[s][keep]
-    fx["sigma_north_m"] = sig[keep]
-    fx["sigma_east_m"] = sig[keep]
-    # reception = validity + a delay drawn in [min, max], kept in utime order
-    delay = r_delay.uniform(model.fix_delay_min_s, model.fix_delay_max_s, len(fx))
-    recv = np.maximum.accumulate(fx["utime"].astype(np.int64) + np.round(delay * 1e6).astype(np.int64))
-    chans["POSITION_FIX"] = Channel("POSITION_FIX", recv, fx, P["POSITION_FIX"])
+            # POSITION_FIX (1 Hz) minus dropouts, with gross outliers
+            s = sel["POSITION_FIX"]
+            tf = t[s]
+            sig = model.fix_white_sigma(slant[s])
+            wN_ = self.r_fixwN.standard_normal(len(tf)) * sig
+            wE_ = self.r_fixwE.standard_normal(len(tf)) * sig
+            dN = c_fix[0][s] + wN_
+            dE = c_fix[1][s] + wE_
+            keep = ~_windows_mask(tf, plan.fix_dropouts)
+            lo, hi = np.searchsorted(self.out_idx, [fix_pos, fix_pos + len(tf)])
+            if hi > lo:
+                idx = self.out_idx[lo:hi] - fix_pos
+                dN[idx] += self.out_dN[lo:hi]
+                dE[idx] += self.out_dE[lo:hi]
+            fix_pos += len(tf)
+            latf, hf = lat[s], h[s]
+            if self.geodesy == "plane":
+                fix_lat = lat0 + (north[s] + dN) / RM0
+                fix_lon = lon0 + (east[s] + dE) / (RN0 * math.cos(lat0))
+            else:
+                fix_lat = latf + dN / (RM[s] + hf)
+                fix_lon = lon[s] + dE / ((RN[s] + hf) * np.cos(latf))
+            fx = P["POSITION_FIX"].empty(int(keep.sum()))
+            fx["utime"] = utime[s][keep]
+            fx["latitude_deg"] = np.degrees(fix_lat[keep])
+            fx["longitude_deg"] = np.degrees(fix_lon[keep])
+            fx["depth_m"] = depth[s][keep]
+            fx["slant_range_m"] = slant[s][keep]
+            fx["sigma_north_m"] = sig[keep]
+            fx["sigma_east_m"] = sig[keep]
+            # reception = validity + a delay drawn in [min, max], kept in utime order
+            delay = self.r_delay.uniform(model.fix_delay_min_s, model.fix_delay_max_s, len(fx))
+            recv = fx["utime"].astype(np.int64) + np.round(delay * 1e6).astype(np.int64)
+            if recv_max is not None:
+                recv = np.maximum.accumulate(np.concatenate(([recv_max], recv)))[1:]
+            else:
+                recv = np.maximum.accumulate(recv)
+            if len(recv):
+                recv_max = recv[-1]
+            chans["POSITION_FIX"] = Channel("POSITION_FIX", recv, fx, P["POSITION_FIX"])
 
-    # NAV_TRUTH (10 Hz)
-    s = sel["NAV_TRUTH"]
-    nt = P["NAV_TRUTH"].empty(len(utime[s]))
-    nt["utime"] = utime[s]
-    nt["kind"] = 3
-    nt["latitude_deg"] = np.degrees(lat[s])
-    nt["longitude_deg"] = np.degrees(lon[s])
-    nt["depth_m"] = depth[s]
-    nt["north_m"] = north[s]
-    nt["east_m"] = east[s]
-    nt["origin_latitude_deg"] = lat0_deg
-    nt["origin_longitude_deg"] = lon0_deg
-    nt["roll_rad"] = phi[s]
-    nt["pitch_rad"] = theta[s]
-    nt["heading_rad"] = wrap_2pi(psi[s])
-    nt["compass_error_rad"] = c_psi[s]
-    nt["gyro_error_rad_s"] = b_g[s]
-    nt["fix_error_north_m"] = c_fix[0][s]
-    nt["fix_error_east_m"] = c_fix[1][s]
-    tt = t[s]
-    nt["flags"] = (np.where(_windows_mask(tt, plan.dvl_losses), TRUTH_F_NO_BOTTOM_LOCK, 0)
-                   | np.where(_windows_mask(tt, plan.fix_dropouts), TRUTH_F_NO_FIX, 0))
-    chans["NAV_TRUTH"] = Channel("NAV_TRUTH", nt["utime"].astype(np.int64), nt, P["NAV_TRUTH"])
+            # NAV_TRUTH (10 Hz)
+            s = sel["NAV_TRUTH"]
+            nt = P["NAV_TRUTH"].empty(len(utime[s]))
+            nt["utime"] = utime[s]
+            nt["kind"] = 3
+            nt["latitude_deg"] = np.degrees(lat[s])
+            nt["longitude_deg"] = np.degrees(lon[s])
+            nt["depth_m"] = depth[s]
+            nt["north_m"] = north[s]
+            nt["east_m"] = east[s]
+            nt["origin_latitude_deg"] = self.lat0_deg
+            nt["origin_longitude_deg"] = self.lon0_deg
+            nt["roll_rad"] = phi[s]
+            nt["pitch_rad"] = theta[s]
+            nt["heading_rad"] = wrap_2pi(psi[s])
+            nt["compass_error_rad"] = c_psi[s]
+            nt["gyro_error_rad_s"] = b_g[s]
+            nt["fix_error_north_m"] = c_fix[0][s]
+            nt["fix_error_east_m"] = c_fix[1][s]
+            tt = t[s]
+            nt["flags"] = (np.where(_windows_mask(tt, plan.dvl_losses), TRUTH_F_NO_BOTTOM_LOCK, 0)
+                           | np.where(_windows_mask(tt, plan.fix_dropouts), TRUTH_F_NO_FIX, 0))
+            chans["NAV_TRUTH"] = Channel("NAV_TRUTH", nt["utime"].astype(np.int64), nt, P["NAV_TRUTH"])
+            yield chans
 
-    sf = sel["POSITION_FIX"]
-    info = dict(n_base=n, fixes=len(fx), fixes_dropped=int((~keep).sum()),
-                outliers=n_out, outlier_utimes=utime[sf][outlier].tolist())
-    return SimResult(plan, chans, lat0_deg, lon0_deg, start_us, info)
+    def end_us(self, k1: int) -> int:
+        """Every event of the chunks before base index k1 that is not a fix has
+        an event timestamp below this, and every later event one at or above."""
+        return self.start_us + k1 * BASE_US
+
+
+def simulate(plan: Plan, model: ErrorModel, *, seed: int, start_us: int,
+             lat0_deg: float, lon0_deg: float, declination_deg: float = 0.0,
+             geodesy: str = "plane", progress=None, chunk_s: int | None = None) -> SimResult:
+    """The whole mission in memory (SimStream's chunks concatenated): for
+    tests and short runs; aidnav-sim itself streams (run_to_logs)."""
+    st = SimStream(plan, model, seed=seed, start_us=start_us, lat0_deg=lat0_deg,
+                   lon0_deg=lon0_deg, declination_deg=declination_deg, geodesy=geodesy,
+                   chunk_s=chunk_s)
+    parts = {}
+    for chans in st:
+        for name, c in chans.items():
+            parts.setdefault(name, []).append(c)
+    chans = {name: Channel(name, np.concatenate([c.event_us for c in cs]),
+                           _cat_records([c.records for c in cs]), cs[0].packer)
+             for name, cs in parts.items()}
+    return SimResult(plan, chans, lat0_deg, lon0_deg, start_us, st.info)
 
 
 # ---------------------------------------------------------------------------
@@ -732,6 +960,144 @@ def _take(c: Channel, keep: np.ndarray) -> None:
         c.log_us = c.log_us[keep]
 
 
+class FaultStream:
+    """The faults applied chunk by chunk (see apply_faults for what they do).
+
+    prepare() plans them on the true utimes of the whole mission (SimStream.
+    utimes(), no random draws), so every FaultError is raised before anything
+    is written and "the first message at or after T" is known; apply() then
+    changes each chunk in place, in the order fix steps, log gaps, bad utimes,
+    zeroed first clocks.  `done` is one dict per fault (complete once every
+    chunk went through apply)."""
+
+    def __init__(self, faults: Faults, start_us: int):
+        self.faults, self.start = faults, start_us
+        self.done = []
+        self._post = {c: 0 for c in FAULT_CHANNELS}     # messages left after the gaps so far
+        self._hits = []                                 # (channel, index, new utime or None, entry)
+
+    def _us(self, t_s: float) -> int:
+        return self.start + int(round(t_s * 1e6))
+
+    def prepare(self, utime_chunks) -> list:
+        f = self.faults
+        steps = [[0, None] for _ in f.fix_steps]
+        gaps = [(self._us(s), self._us(s + d)) for s, d in f.log_gaps]
+        removed = [{c: 0 for c in FAULT_CHANNELS} for _ in gaps]
+        targets = [(n, t) for n, t, _ in f.bad_utimes] + [(n, 0.0) for n in f.clock_zero_first]
+        found = [None] * len(targets)
+        post = {c: 0 for c in FAULT_CHANNELS}
+        if f.any():
+            for ch in utime_chunks:
+                pf = ch["POSITION_FIX"]
+                for st, (t_s, _, _) in zip(steps, f.fix_steps):
+                    sel = pf >= self._us(t_s)
+                    if sel.any():
+                        if st[1] is None:
+                            st[1] = int(pf[sel][0])
+                        st[0] += int(sel.sum())
+                for c in FAULT_CHANNELS:
+                    u = ch[c]
+                    alive = np.ones(len(u), dtype=bool)
+                    for rm, (lo, hi) in zip(removed, gaps):
+                        gone = alive & (u >= lo) & (u < hi)
+                        rm[c] += int(gone.sum())
+                        alive &= ~gone
+                    u = u[alive]
+                    for j, (name, t_s) in enumerate(targets):
+                        if name == c and found[j] is None:
+                            idx = np.flatnonzero(u >= self._us(t_s))
+                            if len(idx):
+                                found[j] = (post[c] + int(idx[0]), int(u[idx[0]]))
+                    post[c] += len(u)
+        done = []
+        for (n, first), (t_s, dn, de) in zip(steps, f.fix_steps):
+            if not n:
+                raise FaultError(f"--fix-step {t_s:g},{dn:g},{de:g}: no POSITION_FIX at or after {t_s:g} s")
+            done.append(dict(fault="fix-step", t_s=t_s, north_m=dn, east_m=de,
+                             channel="POSITION_FIX", messages=n, first_utime=first))
+        for rm, (lo, hi), (s_s, d_s) in zip(removed, gaps, f.log_gaps):
+            done.append(dict(fault="log-gap", start_s=s_s, duration_s=d_s,
+                             start_utime=lo, end_utime=hi, removed=rm))
+        hit = set()
+
+        def first_at(j, what):
+            name, t_s = targets[j]
+            if found[j] is None:
+                raise FaultError(f"{what}: no {name} message at or after {t_s:g} s")
+            i, true_u = found[j]
+            if (name, i) in hit:
+                raise FaultError(f"{what}: that {name} message is already hit by another fault")
+            hit.add((name, i))
+            return i, true_u
+
+        j = 0
+        for name, t_s, text in f.bad_utimes:
+            what = f"--bad-utime {name},{t_s:g},{text}"
+            kind, v = parse_utime_value(text)
+            i, true_u = first_at(j, what)
+            j += 1
+            new = v if kind == "abs" else true_u + v
+            if not INT64_MIN <= new <= INT64_MAX:
+                raise FaultError(f"{what}: utime {true_u} + offset overflows int64")
+            e = dict(fault="bad-utime", channel=name, t_s=t_s, value=text,
+                     index=i, true_utime=true_u, event_utime=None, utime=new)
+            done.append(e)
+            self._hits.append((name, i, new, e))
+        for name in f.clock_zero_first:
+            i, true_u = first_at(j, f"--clock-zero-first {name}")
+            j += 1
+            e = dict(fault="clock-zero-first", channel=name, index=i,
+                     true_utime=true_u, event_utime=None, utime=0)
+            done.append(e)
+            self._hits.append((name, i, None, e))
+        self.done = done
+        return done
+
+    def apply(self, chans: dict) -> None:
+        """Apply the planned faults to one chunk (name -> Channel), in place."""
+        f = self.faults
+        if not f.any():
+            return
+        import pymap3d
+        r = chans["POSITION_FIX"].records
+        for t_s, dn, de in f.fix_steps:
+            # north/east metres in the local tangent plane at each fix (WGS-84,
+            # h = -depth), back to latitude/longitude; the fix's depth is kept.
+            sel = r["utime"] >= self._us(t_s)
+            n = int(sel.sum())
+            if not n:
+                continue
+            lat, lon, _ = pymap3d.ned2geodetic(np.full(n, float(dn)), np.full(n, float(de)), 0.0,
+                                               r["latitude_deg"][sel], r["longitude_deg"][sel],
+                                               -r["depth_m"][sel].astype(float))
+            r["latitude_deg"][sel] = lat
+            r["longitude_deg"][sel] = lon
+        for s_s, d_s in f.log_gaps:
+            lo, hi = self._us(s_s), self._us(s_s + d_s)
+            for name in FAULT_CHANNELS:
+                c = chans[name]
+                u = c.records["utime"].astype(np.int64)
+                gone = (u >= lo) & (u < hi)
+                if gone.any():
+                    _take(c, ~gone)
+        for name, i, new, e in self._hits:
+            c = chans[name]
+            li = i - self._post[name]
+            if not 0 <= li < len(c.records):
+                continue
+            if new is not None:
+                if c.log_us is None:
+                    c.log_us = c.event_us.copy()
+                c.records["utime"][li] = new     # the message ...
+                c.log_us[li] = new               # ... and its event timestamp
+            else:
+                c.records["utime"][li] = 0       # the sensor's clock; the logger's stamp stays
+            e["event_utime"] = int(c.event_us[li])
+        for name in FAULT_CHANNELS:
+            self._post[name] += len(chans[name].records)
+
+
 def apply_faults(res: SimResult, faults: Faults) -> list:
     """Apply the faults to the sensor channels of a simulation (NAV_TRUTH is
     never touched: it stays complete, the reference).  Sim time is a message's
@@ -739,83 +1105,13 @@ def apply_faults(res: SimResult, faults: Faults) -> list:
     gaps, bad utimes, zeroed first clocks; "the first message" is the first one
     left after the gaps.  Returns one dict per applied fault (what it did, for
     the summary and --faults-json); raises FaultError when a fault has nothing
-    to act on or two faults hit the same message."""
-    import pymap3d
-    start = res.start_us
-    done = []
-    to_us = lambda t_s: start + int(round(t_s * 1e6))       # noqa: E731
-
-    for t_s, dn, de in faults.fix_steps:
-        c = res.channels["POSITION_FIX"]
-        r = c.records
-        sel = r["utime"] >= to_us(t_s)
-        if not sel.any():
-            raise FaultError(f"--fix-step {t_s:g},{dn:g},{de:g}: no POSITION_FIX at or after {t_s:g} s")
-        # north/east metres in the local tangent plane at each fix (WGS-84,
-        # h = -depth), back to latitude/longitude; the fix's depth is kept.
-        lat, lon, _ = pymap3d.ned2geodetic(np.full(int(sel.sum()), float(dn)),
-                                           np.full(int(sel.sum()), float(de)), 0.0,
-                                           r["latitude_deg"][sel], r["longitude_deg"][sel],
-                                           -r["depth_m"][sel].astype(float))
-        r["latitude_deg"][sel] = lat
-        r["longitude_deg"][sel] = lon
-        done.append(dict(fault="fix-step", t_s=t_s, north_m=dn, east_m=de,
-                         channel="POSITION_FIX", messages=int(sel.sum()),
-                         first_utime=int(r["utime"][sel][0])))
-
-    for s_s, d_s in faults.log_gaps:
-        lo, hi = to_us(s_s), to_us(s_s + d_s)
-        removed = {}
-        for name, c in res.channels.items():
-            if name == "NAV_TRUTH":
-                continue
-            u = c.records["utime"].astype(np.int64)
-            gone = (u >= lo) & (u < hi)
-            removed[name] = int(gone.sum())
-            if gone.any():
-                _take(c, ~gone)
-        done.append(dict(fault="log-gap", start_s=s_s, duration_s=d_s,
-                         start_utime=lo, end_utime=hi, removed=removed))
-
-    hit = set()
-    true_utimes = {}        # after the gaps, before any stamp is changed
-
-    def first_at(name, t_s, what):
-        c = res.channels[name]
-        if name not in true_utimes:
-            true_utimes[name] = c.records["utime"].astype(np.int64)
-        idx = np.flatnonzero(true_utimes[name] >= to_us(t_s))
-        if not len(idx):
-            raise FaultError(f"{what}: no {name} message at or after {t_s:g} s")
-        i = int(idx[0])
-        if (name, i) in hit:
-            raise FaultError(f"{what}: that {name} message is already hit by another fault")
-        hit.add((name, i))
-        if c.log_us is None:
-            c.log_us = c.event_us.copy()
-        return c, i
-
-    for name, t_s, text in faults.bad_utimes:
-        what = f"--bad-utime {name},{t_s:g},{text}"
-        kind, v = parse_utime_value(text)
-        c, i = first_at(name, t_s, what)
-        true_u = int(c.records["utime"][i])
-        new = v if kind == "abs" else true_u + v
-        if not INT64_MIN <= new <= INT64_MAX:
-            raise FaultError(f"{what}: utime {true_u} + offset overflows int64")
-        c.records["utime"][i] = new          # the message ...
-        c.log_us[i] = new                    # ... and its event timestamp
-        done.append(dict(fault="bad-utime", channel=name, t_s=t_s, value=text,
-                         index=i, true_utime=true_u, event_utime=int(c.event_us[i]), utime=new))
-
-    for name in faults.clock_zero_first:
-        c, i = first_at(name, 0.0, f"--clock-zero-first {name}")
-        true_u = int(c.records["utime"][i])
-        c.records["utime"][i] = 0            # the sensor's clock; the logger's stamp stays
-        done.append(dict(fault="clock-zero-first", channel=name, index=i,
-                         true_utime=true_u, event_utime=int(c.event_us[i]), utime=0))
-    res.info["faults"] = done
-    return done
+    to act on or two faults hit the same message.  (The whole mission as one
+    chunk of FaultStream.)"""
+    fs = FaultStream(faults, res.start_us)
+    fs.prepare([{n: res.channels[n].records["utime"].astype(np.int64) for n in FAULT_CHANNELS}])
+    fs.apply(res.channels)
+    res.info["faults"] = fs.done
+    return fs.done
 
 
 def describe_fault(f: dict) -> str:
@@ -838,53 +1134,132 @@ def describe_fault(f: dict) -> str:
 # ---------------------------------------------------------------------------
 # writing
 # ---------------------------------------------------------------------------
+class LogWriter:
+    """Writes channels to LCM event logs in non-decreasing event-timestamp
+    order (ties in CHANNEL_ORDER, then in each channel's own order), the
+    channels given piece by piece: write(chans, limit_us) writes every pending
+    event below limit_us (every one when None) and keeps the rest (fixes that
+    arrive after the chunk) for the next call; the caller promises that no
+    later piece has an event below limit_us.  POSITION_FIX goes to vessel_path
+    if given.  Events are packed and merged in slices of step_s, so memory stays
+    bounded however much is written at once."""
+
+    def __init__(self, path: str, vessel_path: str | None = None, step_s: float = 600.0):
+        import lcm
+        names = list(CHANNEL_ORDER)
+        self.targets = [(path, names)]
+        if vessel_path:
+            self.targets = [(path, [c for c in names if c != "POSITION_FIX"]),
+                            (vessel_path, ["POSITION_FIX"])]
+        self.step = int(step_s * 1e6)
+        self.pending = {}
+        self.written = {c: 0 for _, ns in self.targets for c in ns}
+        self.logs = []
+        try:
+            for out, _ in self.targets:
+                self.logs.append(lcm.EventLog(out, "w", overwrite=True))
+        except BaseException:
+            self.abort()
+            raise
+
+    def _append(self, c: Channel) -> None:
+        p = self.pending.get(c.name)
+        if p is None or not len(p.event_us):
+            self.pending[c.name] = Channel(c.name, c.event_us, c.records, c.packer, c.log_us)
+            return
+        lu = None
+        if p.log_us is not None or c.log_us is not None:
+            lu = np.concatenate([p.event_us if p.log_us is None else p.log_us,
+                                 c.event_us if c.log_us is None else c.log_us])
+        self.pending[c.name] = Channel(c.name, np.concatenate([p.event_us, c.event_us]),
+                                       _cat_records([p.records, c.records]), c.packer, lu)
+
+    def write(self, chans: dict, limit_us: int | None = None) -> None:
+        for c in chans.values():
+            self._append(c)
+        for log, (out, names) in zip(self.logs, self.targets):
+            self._flush(log, [self.pending[n] for n in names if n in self.pending], limit_us)
+
+    def _flush(self, log, chans, limit_us) -> None:
+        ends = [len(c.event_us) if limit_us is None else int(np.searchsorted(c.event_us, limit_us, side="left"))
+                for c in chans]
+        firsts = [int(c.event_us[0]) for c, e in zip(chans, ends) if e]
+        if not firsts:
+            return
+        pos = [0] * len(chans)
+        w = log.write_event
+        b = min(firsts)
+        while pos != ends:
+            b += self.step
+            ts_parts, wts_parts, data, prio = [], [], [], []
+            for j, c in enumerate(chans):
+                e = min(ends[j], int(np.searchsorted(c.event_us, b, side="left")))
+                if e > pos[j]:
+                    ts_parts.append(c.event_us[pos[j]:e])
+                    wts_parts.append((c.event_us if c.log_us is None else c.log_us)[pos[j]:e])
+                    data.extend(c.packer.to_bytes_list(c.records[pos[j]:e]))
+                    prio.append(np.full(e - pos[j], CHANNEL_ORDER.index(c.name), np.int8))
+                    self.written[c.name] += e - pos[j]
+                pos[j] = e
+            if not ts_parts:
+                continue
+            ts = np.concatenate(ts_parts)
+            pr = np.concatenate(prio)
+            order = np.lexsort((pr, ts))
+            tsl = np.concatenate(wts_parts)[order].tolist()
+            chl = [CHANNEL_ORDER[i] for i in pr[order].tolist()]
+            for tt_, ch, j in zip(tsl, chl, order.tolist()):
+                w(tt_, ch, data[j])
+        for j, c in enumerate(chans):
+            if ends[j]:
+                _take(c, slice(ends[j], None))
+
+    def close(self) -> dict:
+        """Write what is pending, close the logs; returns the events written per channel."""
+        try:
+            for log, (out, names) in zip(self.logs, self.targets):
+                self._flush(log, [self.pending[n] for n in names if n in self.pending], None)
+        finally:
+            self.abort()
+        return dict(self.written)
+
+    def abort(self) -> None:
+        for log in self.logs:
+            log.close()
+        self.logs = []
+
+
 def write_logs(res: SimResult, path: str, vessel_path: str | None = None,
                chunk_s: float = 600.0, progress=None) -> dict:
-    """Write the channels to LCM event logs in non-decreasing event-timestamp
-    order (ties in CHANNEL_ORDER).  POSITION_FIX goes to vessel_path if given.
-    Written in time chunks so memory stays bounded on day-long missions.
-    Returns the number of events per channel."""
-    import lcm
-    targets = {path: [c for c in CHANNEL_ORDER if c in res.channels]}
-    if vessel_path:
-        targets[path] = [c for c in targets[path] if c != "POSITION_FIX"]
-        targets[vessel_path] = ["POSITION_FIX"]
-    counts = {}
-    for out, names in targets.items():
-        log = lcm.EventLog(out, "w", overwrite=True)
-        try:
-            chans = [res.channels[c] for c in names]
-            if not chans:
-                continue
-            t_lo = min(int(c.event_us[0]) for c in chans if len(c.event_us))
-            t_hi = max(int(c.event_us[-1]) for c in chans if len(c.event_us)) + 1
-            step = int(chunk_s * 1e6)
-            pos = [0] * len(chans)
-            w = log.write_event
-            for a in range(t_lo, t_hi, step):
-                b = min(a + step, t_hi)
-                ts_parts, wts_parts, data, prio = [], [], [], []
-                for j, c in enumerate(chans):
-                    e = int(np.searchsorted(c.event_us, b, side="left"))
-                    if e > pos[j]:
-                        ts_parts.append(c.event_us[pos[j]:e])
-                        wts_parts.append((c.event_us if c.log_us is None else c.log_us)[pos[j]:e])
-                        data.extend(c.packer.to_bytes_list(c.records[pos[j]:e]))
-                        prio.append(np.full(e - pos[j], CHANNEL_ORDER.index(c.name), np.int8))
-                    pos[j] = e
-                if not ts_parts:
-                    continue
-                ts = np.concatenate(ts_parts)
-                pr = np.concatenate(prio)
-                order = np.lexsort((pr, ts))
-                tsl = np.concatenate(wts_parts)[order].tolist()
-                chl = [CHANNEL_ORDER[i] for i in pr[order].tolist()]
-                for tt_, ch, j in zip(tsl, chl, order.tolist()):
-                    w(tt_, ch, data[j])
-                if progress:
-                    progress(f"writing {out}: {100.0 * (b - t_lo) / (t_hi - t_lo):5.1f} %")
-            for c in chans:
-                counts[c.name] = len(c.event_us)
-        finally:
-            log.close()
+    """Write a whole simulation (simulate()) to LCM event logs (LogWriter);
+    returns the number of events per channel."""
+    w = LogWriter(path, vessel_path, step_s=chunk_s)
+    try:
+        if progress:
+            progress(f"writing {path}")
+        w.write(res.channels)
+    finally:
+        counts = w.close()
+    return counts
+
+
+def run_to_logs(stream: SimStream, faults: FaultStream, path: str, vessel_path: str | None = None,
+                progress=None) -> dict:
+    """Simulate chunk by chunk, apply the (prepared) faults and write each
+    chunk as it is made: memory stays flat whatever the duration.  Returns the
+    number of events written per channel."""
+    w = LogWriter(path, vessel_path)
+    ok = False
+    try:
+        for (k0, k1), chans in zip(stream.chunks_k(), stream):
+            faults.apply(chans)
+            w.write(chans, stream.end_us(k1))
+            if progress:
+                progress(f"simulating and writing: {100.0 * k1 / stream.n:5.1f} %")
+        ok = True
+    finally:
+        if ok:
+            counts = w.close()
+        else:
+            w.abort()
     return counts
