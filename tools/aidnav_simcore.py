@@ -8,10 +8,15 @@ Layers (each usable on its own from tests and other tools):
   1. signal primitives: exact discrete first-order Markov noise, smooth ramps
      with analytic derivatives, WGS-84 radii (pymap3d);
   2. scenarios: a plan (speed, heading ramps, depth profile, motion, events);
-  3. simulate(): truth on a 50 Hz grid, integrated vectorised, and every
-     sensor's samples as numpy structured arrays in the LCM wire format;
-  4. LcmPacker / write_logs(): byte-exact LCM encoding (checked against the
-     generated encode() in the tests) and event-log writing in timestamp order.
+  3. SimStream: truth on a 50 Hz grid, integrated vectorised, and every
+     sensor's samples as numpy structured arrays in the LCM wire format, in
+     chunks of CHUNK_S seconds with every random stream and recursive state
+     carried across them (simulate(): the chunks concatenated); FaultStream:
+     the fault options, planned up front and applied chunk by chunk;
+  4. LcmPacker / LogWriter / run_to_logs(): byte-exact LCM encoding (checked
+     against the generated encode() in the tests) and event-log writing in
+     timestamp order as the chunks are made, so memory stays flat whatever
+     the duration.
 
 Conventions: NED navigation frame, body x forward, y starboard, z down;
 R_nb = Rz(psi) Ry(theta) Rx(phi); angles in radians inside, degrees only in
@@ -1238,9 +1243,10 @@ def write_logs(res: SimResult, path: str, vessel_path: str | None = None,
         if progress:
             progress(f"writing {path}")
         w.write(res.channels)
-    finally:
-        counts = w.close()
-    return counts
+    except BaseException:
+        w.abort()
+        raise
+    return w.close()
 
 
 def run_to_logs(stream: SimStream, faults: FaultStream, path: str, vessel_path: str | None = None,
@@ -1249,17 +1255,13 @@ def run_to_logs(stream: SimStream, faults: FaultStream, path: str, vessel_path: 
     chunk as it is made: memory stays flat whatever the duration.  Returns the
     number of events written per channel."""
     w = LogWriter(path, vessel_path)
-    ok = False
     try:
         for (k0, k1), chans in zip(stream.chunks_k(), stream):
             faults.apply(chans)
             w.write(chans, stream.end_us(k1))
             if progress:
                 progress(f"simulating and writing: {100.0 * k1 / stream.n:5.1f} %")
-        ok = True
-    finally:
-        if ok:
-            counts = w.close()
-        else:
-            w.abort()
-    return counts
+    except BaseException:
+        w.abort()
+        raise
+    return w.close()

@@ -179,6 +179,7 @@ def test_help_exits_0_and_documents_the_model():
     ["--scenario", "paper", "-o", "x.lcmlog", "--duration", "60", "--bad-utime", "DVL,0,max",
      "--clock-zero-first", "DVL"],                            # the same message twice
     ["--scenario", "paper", "-o", "x.lcmlog", "--clock-zero-first", "NAV_TRUTH"],
+    ["--scenario", "paper", "-o", "x.lcmlog", "--duration", "0.001"],   # below one 50 Hz step
     ["--scenario", "paper", "-o", "x.lcmlog", "--bad-utime", "DVL,1,max", "--can-dump", "x.log"],
     ["--scenario", "paper", "-o", "x.lcmlog", "--clock-zero-first", "POSITION_FIX",
      "--serial-dump", "x.dump"],
@@ -292,6 +293,72 @@ def test_same_seed_same_log_other_seed_other_log(tmp):
     run_sim("--scenario", "dropout", "--seed", 12, "--duration", 60, "-o", c)
     assert a.read_bytes() == b.read_bytes()
     assert a.read_bytes() != c.read_bytes()
+
+
+# The simulator generates and writes the mission in chunks (CHUNK_S seconds;
+# AIDNAV_SIM_CHUNK_S overrides it for this test).  A mission shorter than the
+# default chunk is one chunk, and must give the bytes of the former in-memory
+# simulator (STREAM_SHA256); cut into 1 s, 3 s and 7 s chunks (every random
+# stream, Gauss-Markov state, integral, delayed fix and fault carried across
+# the boundaries) it must give the same bytes again, faults and vessel log
+# included.
+STREAM_ARGS = ["--scenario", "dropout", "--seed", 21, "--duration", 250.37,
+               "--gross-outliers", 0.1, "--fix-dropout", "30.5,12", "--dvl-loss", "100,20.5",
+               "--compass-step", "120,3", "--fix-step", "130.5,2,-1", "--log-gap", "40.2,3.3",
+               "--log-gap", "41,7", "--bad-utime", "POSITION_FIX,60,+599s",
+               "--bad-utime", "ATTITUDE,10,max", "--clock-zero-first", "DVL",
+               "--set", "fix_delay_max_s=9", "--quiet"]
+# sha256 of (vehicle log, vessel log, faults json) of STREAM_ARGS as written by
+# the whole-mission simulator before it streamed (commit 1f61a08): the
+# streaming one must write the same bytes.  (A deliberate change of the model
+# changes these; say so in its commit.)
+STREAM_SHA256 = {
+    "plane": ("2c56b22ab3e2a9cef1629628f800316e1c5a3606451841012b51794bddf2adaa",
+              "fd6f54954f67d2eefa3943acfaf01d6cde1ff468de457c8072aeaddc5a35830b",
+              "b655c9097503d0864bb76480e317ac6dfc0447c3180325784fb420b98e717f72"),
+    "ellipsoid": ("0caa5178889d258287998b86e3897b8c47259663c6ecf36af5f49b64d295bcea",
+                  "86fb84bdfadb965a1a5016f36f3b6473cc122447870433ab3e345f3fd7c8af1a",
+                  "b655c9097503d0864bb76480e317ac6dfc0447c3180325784fb420b98e717f72"),
+}
+
+
+@pytest.mark.parametrize("geodesy,chunks", [("plane", ("1", "7")), ("ellipsoid", ("3",))])
+def test_chunked_generation_gives_the_same_bytes_as_one_chunk(tmp_path, monkeypatch, geodesy, chunks):
+    import aidnav_sim                # in-process: the same main() as the command, without its start-up
+    assert 250.37 < core.CHUNK_S
+    outs = {}
+    for chunk in ("600",) + chunks:
+        d = tmp_path / chunk
+        d.mkdir()
+        files = [d / "veh.lcmlog", d / "ves.lcmlog", d / "faults.json"]
+        monkeypatch.setenv("AIDNAV_SIM_CHUNK_S", chunk)
+        assert aidnav_sim.main([*map(str, STREAM_ARGS), "--geodesy", geodesy, "-o", str(files[0]),
+                                "--vessel-log", str(files[1]), "--faults-json", str(files[2])]) == 0
+        outs[chunk] = [f.read_bytes() for f in files]
+    import hashlib
+    assert tuple(hashlib.sha256(b).hexdigest() for b in outs["600"]) == STREAM_SHA256[geodesy]
+    ves = Log(tmp_path / "600" / "ves.lcmlog")
+    late = ves.utime("POSITION_FIX") // 10 ** 6 + 1 < np.array(ves.ts["POSITION_FIX"]) // 10 ** 6
+    assert late.any()              # fixes that arrive chunks after their own (1 s chunks)
+    for chunk in chunks:
+        for name, a, b in zip(("vehicle log", "vessel log", "faults json"), outs["600"], outs[chunk]):
+            assert a == b, f"{name}: {chunk} s chunks differ from one chunk"
+
+
+def test_chunk_size_variable_is_checked(tmp_path):
+    p = subprocess.run([str(SIM), "--scenario", "paper", "--duration", "5", "-o", str(tmp_path / "x.lcmlog")],
+                       capture_output=True, text=True, env=dict(os.environ, AIDNAV_SIM_CHUNK_S="0.5"))
+    assert p.returncode == 2 and "AIDNAV_SIM_CHUNK_S" in p.stderr.strip().splitlines()[-1]
+
+
+def test_a_vessel_log_without_fixes_is_an_empty_log_not_a_traceback(tmp_path):
+    # regression: writing the vessel log took min() over no events
+    veh, ves, js = tmp_path / "veh.lcmlog", tmp_path / "ves.lcmlog", tmp_path / "f.json"
+    run_sim("--scenario", "paper", "--duration", 30, "--fix-dropout", "0,60", "-o", veh,
+            "--vessel-log", ves, "--faults-json", js)
+    assert ves.exists() and ves.stat().st_size == 0
+    assert len(Log(veh).msgs["NAV_TRUTH"]) == 300
+    assert json.loads(js.read_text())["written"]["POSITION_FIX"] == 0
 
 
 def test_vessel_log_takes_exactly_the_fixes(tmp, short):
