@@ -324,7 +324,7 @@ STREAM_SHA256 = {
 
 @pytest.mark.parametrize("geodesy,chunks", [("plane", ("1", "7")), ("ellipsoid", ("3",))])
 def test_chunked_generation_gives_the_same_bytes_as_one_chunk(tmp_path, monkeypatch, geodesy, chunks):
-    import aidnav_sim                # in-process: the same main() as the command, without its start-up
+    from aidnav.sim import cli as aidnav_sim   # in-process: the same main() as the command, without its start-up
     assert 250.37 < core.CHUNK_S
     outs = {}
     for chunk in ("600",) + chunks:

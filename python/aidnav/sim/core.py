@@ -1,4 +1,4 @@
-"""aidnav_simcore: the mission simulator's engine (truth, sensor models, LCM packing).
+"""aidnav.sim.core: the mission simulator's engine (truth, sensor models, LCM packing).
 
 This module is the *test* of the C filter, so nothing here is taken from
 lib/: the trajectory, the earth-rate projection and the sensor error models
