@@ -419,7 +419,7 @@ def test_montecarlo_failing_run_is_one_line_exit_1(tmp_path):
 def mc(tmp_path_factory):
     d = tmp_path_factory.mktemp("mc")
     p = run(BIN / "aidnav-montecarlo", "--scenario", "paper", "--runs", MC_RUNS, "--seed0", 1,
-            "--out", d, "--quiet", "--core", "auto")
+            "--out", d, "--quiet", "--core", "auto", timeout=3600)   # a hang guard: 2 min on 2 free cores
     s = json.loads((d / "montecarlo.json").read_text())
     return d, s, p.stdout
 
