@@ -266,21 +266,41 @@ static void fill_nav(aidnav_nav_t *m, const run_t *r, int8_t kind, const smooth_
     m->flags = (int32_t)e->flags;
 }
 
+/* The output log, created by liblcm (lcm_eventlog_create) and written with
+ * one buffered fwrite per event: the bytes lcm_eventlog_write_event writes
+ * (sync word, eventnum = the log's count, timestamp, lengths, channel,
+ * data; big-endian), without its seven small stdio calls per event. */
+static lcm_eventlog_t *out_log_create(const char *path)
+{
+    static char outbuf[1 << 20];
+    lcm_eventlog_t *l = lcm_eventlog_create(path, "w");
+    if (l) setvbuf(l->f, outbuf, _IOFBF, sizeof outbuf);
+    return l;
+}
+
+static void put_be(uint8_t *p, uint64_t v, int n)
+{
+    for (int i = n - 1; i >= 0; i--, v >>= 8) p[i] = (uint8_t)v;
+}
+
 static int write_nav(run_t *r, const char *channel, int idx, const aidnav_nav_t *m)
 {
-    uint8_t buf[256];
-    int n = aidnav_nav_t_encode(buf, 0, (int)sizeof buf, m);
-    lcm_eventlog_event_t ev;
-    memset(&ev, 0, sizeof ev);
-    ev.timestamp = m->utime;
-    ev.channellen = (int32_t)strlen(channel);
-    ev.datalen = n;
-    ev.channel = (char *)channel;
-    ev.data = buf;
-    if (n < 0 || lcm_eventlog_write_event(r->log, &ev) != 0) {
+    uint8_t buf[LCMLOG_HEADER + 32 + 256];
+    const size_t cl = strlen(channel);
+    int n = cl <= 32 ? aidnav_nav_t_encode(buf + LCMLOG_HEADER + cl, 0, 256, m) : -1;
+    if (n >= 0) {
+        put_be(buf, LCMLOG_SYNC, 4);
+        put_be(buf + 4, (uint64_t)r->log->eventcount, 8);
+        put_be(buf + 12, (uint64_t)m->utime, 8);
+        put_be(buf + 20, cl, 4);
+        put_be(buf + 24, (uint64_t)n, 4);
+        memcpy(buf + LCMLOG_HEADER, channel, cl);
+    }
+    if (n < 0 || fwrite(buf, LCMLOG_HEADER + cl + (size_t)n, 1, r->log->f) != 1) {
         snprintf(r->err, sizeof r->err, "%s: write error: %s", r->out_tmp, strerror(errno));
         return -1;
     }
+    r->log->eventcount++;
     r->written[idx]++;
     return 0;
 }
@@ -775,7 +795,7 @@ static int smooth_records(run_t *r, const char *dir, int quiet)
     r->progress = !quiet && isatty(2);
 
     snprintf(r->out_tmp, sizeof r->out_tmp, "%s.partial", r->out);
-    r->log = lcm_eventlog_create(r->out_tmp, "w");
+    r->log = out_log_create(r->out_tmp);
     if (!r->log) {
         snprintf(msg, sizeof msg, "%s: cannot create: %s", r->out_tmp, strerror(errno));
         r->out_tmp[0] = 0;
@@ -1074,7 +1094,7 @@ static int outputs_open(run_t *r, smooth_merge_t *m)
 {
     if (r->outputs_open) return 0;
     snprintf(r->out_tmp, sizeof r->out_tmp, "%s.partial", r->out);
-    r->log = lcm_eventlog_create(r->out_tmp, "w");
+    r->log = out_log_create(r->out_tmp);
     if (!r->log) {
         char msg[1400];
         snprintf(msg, sizeof msg, "%s: cannot create: %s", r->out_tmp, strerror(errno));

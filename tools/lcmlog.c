@@ -57,52 +57,43 @@ static uint32_t ensure(lcmlog_t *lg, uint32_t n)
 }
 
 /* Is there a plausible header at p (avail bytes)?  NULL if so (cl, dl set),
- * else the reason, written to why. */
+ * else the reason, written to why; why == NULL: the reason is not wanted
+ * (a static placeholder is returned, nothing is formatted: the hot paths
+ * only ask whether). */
+#define BAD_REASON(...) (why ? (snprintf(why, whylen, __VA_ARGS__), (const char *)why) : "bad header")
 static const char *check_header_t(const uint8_t *p, uint32_t avail, uint32_t *cl,
                                   uint32_t *dl, char *why, size_t whylen, int *truncated)
 {
     *truncated = 0;
     if (avail < LCMLOG_HEADER) {
         *truncated = 1;
-        snprintf(why, whylen, "truncated event header (%u of %u bytes before the end of the file)",
-                 avail, LCMLOG_HEADER);
-        return why;
+        return BAD_REASON("truncated event header (%u of %u bytes before the end of the file)",
+                          avail, LCMLOG_HEADER);
     }
-    if (be32(p) != LCMLOG_SYNC) {
-        snprintf(why, whylen, "no sync word (0x%08x instead of 0x%08x)", be32(p), LCMLOG_SYNC);
-        return why;
-    }
+    if (be32(p) != LCMLOG_SYNC)
+        return BAD_REASON("no sync word (0x%08x instead of 0x%08x)", be32(p), LCMLOG_SYNC);
     int64_t eventnum = be64(p + 4);
     uint32_t c = be32(p + 20), d = be32(p + 24);
-    if (eventnum < 0) {
-        snprintf(why, whylen, "implausible event number %" PRId64, eventnum);
-        return why;
-    }
-    if (c < 1 || c > LCMLOG_CHANNEL_MAX) {
-        snprintf(why, whylen, "implausible channel length %u (limit %u)", c, LCMLOG_CHANNEL_MAX);
-        return why;
-    }
-    if (d > LCMLOG_DATA_MAX) {
-        snprintf(why, whylen, "implausible data length %u (limit %u)", d, LCMLOG_DATA_MAX);
-        return why;
-    }
+    if (eventnum < 0) return BAD_REASON("implausible event number %" PRId64, eventnum);
+    if (c < 1 || c > LCMLOG_CHANNEL_MAX)
+        return BAD_REASON("implausible channel length %u (limit %u)", c, LCMLOG_CHANNEL_MAX);
+    if (d > LCMLOG_DATA_MAX)
+        return BAD_REASON("implausible data length %u (limit %u)", d, LCMLOG_DATA_MAX);
     if (avail < LCMLOG_HEADER + c) {
         *truncated = 1;
-        snprintf(why, whylen, "event truncated in its channel name (%u of %u bytes)",
-                 avail - LCMLOG_HEADER, c);
-        return why;
+        return BAD_REASON("event truncated in its channel name (%u of %u bytes)",
+                          avail - LCMLOG_HEADER, c);
     }
     for (uint32_t i = 0; i < c; i++) {
         uint8_t ch = p[LCMLOG_HEADER + i];
-        if (ch < 0x20 || ch > 0x7e) {
-            snprintf(why, whylen, "non-printable byte 0x%02x in the channel name", ch);
-            return why;
-        }
+        if (ch < 0x20 || ch > 0x7e)
+            return BAD_REASON("non-printable byte 0x%02x in the channel name", ch);
     }
     *cl = c;
     *dl = d;
     return NULL;
 }
+#undef BAD_REASON
 
 static const char *check_header(const uint8_t *p, uint32_t avail, uint32_t *cl,
                                 uint32_t *dl, char *why, size_t whylen)
@@ -148,7 +139,8 @@ static int plausible_at(lcmlog_t *lg, uint64_t at, char *why, size_t whylen)
         if (!lg->eof) left = UINT64_MAX;
     } else if (lg->size != UINT64_MAX) {
         if (at >= lg->size) {
-            snprintf(why, whylen, "byte %" PRIu64 " is past the end of the file", at);
+            if (why && at != lg->size)
+                snprintf(why, whylen, "byte %" PRIu64 " is past the end of the file", at);
             return at == lg->size;
         }
         left = lg->size - at;
@@ -157,16 +149,17 @@ static int plausible_at(lcmlog_t *lg, uint64_t at, char *why, size_t whylen)
         q = h;
         got = (uint64_t)r;
     } else {
-        snprintf(why, whylen, "byte %" PRIu64 " is not buffered", at);
+        if (why) snprintf(why, whylen, "byte %" PRIu64 " is not buffered", at);
         return 0;
     }
     if (left == 0) return 1;
     uint32_t c2, d2;
     int trunc;
     char w2[160];
-    const char *bad = check_header_t(q, (uint32_t)got, &c2, &d2, w2, sizeof w2, &trunc);
+    const char *bad = check_header_t(q, (uint32_t)got, &c2, &d2, why ? w2 : NULL, sizeof w2,
+                                     &trunc);
     if (!bad || (trunc && got == left && (got < 4 || be32(q) == LCMLOG_SYNC))) return 1;
-    snprintf(why, whylen, "%s", bad);
+    if (why) snprintf(why, whylen, "%s", bad);
     return 0;
 }
 
@@ -177,15 +170,14 @@ static int plausible_at(lcmlog_t *lg, uint64_t at, char *why, size_t whylen)
 static int chained_inside(lcmlog_t *lg, const uint8_t *p, uint32_t n, uint64_t from,
                           uint64_t to, uint64_t *where)
 {
-    char w2[160];
     uint64_t lim = to - from < n ? to - from : n;
     for (uint64_t i = 0; i < lim; i++) {
         const uint8_t *c = memchr(p + i, 0xED, lim - i);
         if (!c) break;
         i = (uint64_t)(c - p);
         uint32_t c2, d2;
-        if (check_header(p + i, (uint32_t)(n - i), &c2, &d2, w2, sizeof w2)) continue;
-        int r = plausible_at(lg, from + i + LCMLOG_HEADER + c2 + d2, w2, sizeof w2);
+        if (check_header(p + i, (uint32_t)(n - i), &c2, &d2, NULL, 0)) continue;
+        int r = plausible_at(lg, from + i + LCMLOG_HEADER + c2 + d2, NULL, 0);
         if (r < 0) return -1;
         if (r) {
             *where = from + i;
@@ -284,7 +276,8 @@ int lcmlog_next(lcmlog_t *lg, lcmlog_event_t *ev)
         const uint8_t *p = lg->buf + lg->pos;
         uint64_t off = lg->base + lg->pos;
         uint32_t cl = 0, dl = 0;
-        const char *bad = check_header(p, avail, &cl, &dl, why, sizeof why);
+        /* (inside a bad span its reason is not wanted: the span's is its first byte's) */
+        const char *bad = check_header(p, avail, &cl, &dl, lg->in_bad ? NULL : why, sizeof why);
         uint64_t total = (uint64_t)LCMLOG_HEADER + cl + dl;
         int large = dl > LCMLOG_LOAD_MAX;
         int past_end = !bad && lg->size != UINT64_MAX && off + total > lg->size;
@@ -328,8 +321,7 @@ int lcmlog_next(lcmlog_t *lg, lcmlog_event_t *ev)
              * chained one after the other start inside it. */
             int followed = 0;
             if (!short_) {
-                char w2[160];
-                int r = plausible_at(lg, off + total, w2, sizeof w2);
+                int r = plausible_at(lg, off + total, NULL, 0);
                 if (r < 0) return -1;
                 followed = r;
                 uint64_t at;
@@ -344,10 +336,9 @@ int lcmlog_next(lcmlog_t *lg, lcmlog_event_t *ev)
             }
             if (!followed && !bad) {
                 uint32_t c2, d2, lim = avail < total ? avail : (uint32_t)total;
-                char w2[LCMLOG_REASON_MAX];
                 for (uint32_t i = LCMLOG_HEADER + cl; i < lim; i++) {
                     if (p[i] != 0xED) continue;
-                    if (!check_header(p + i, avail - i, &c2, &d2, w2, sizeof w2)) {
+                    if (!check_header(p + i, avail - i, &c2, &d2, NULL, 0)) {
                         snprintf(why, sizeof why, "corrupt data length %u: an event starts"
                                  " inside it at byte %" PRIu64, dl, off + i);
                         bad = why;

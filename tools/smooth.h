@@ -65,7 +65,16 @@ typedef struct {
     smooth_sample_u u;
 } smooth_sample_t;
 
-#define SMOOTH_HEAP_CAP 131072u    /* samples held for reordering (about 11 MB) */
+#define SMOOTH_HEAP_CAP 131072u    /* samples held for reordering (about 14 MB) */
+
+/* A held sample's place in the order: utime, then ks = kind << 61 |
+ * seq << 17 | slot (seq < 2^44; the slot, below SMOOTH_HEAP_CAP = 2^17,
+ * does not change the order of two samples, their seqs differ). */
+typedef struct {
+    int64_t utime;
+    uint64_t ks;
+} smooth_key_t;
+#define SMOOTH_SEQ_MAX (1ull << 44)
 #define SMOOTH_MAX_LOGS 64
 #define SMOOTH_MAX_CHANNELS 64     /* distinct channel names counted by name */
 
@@ -87,8 +96,14 @@ typedef struct {
     int64_t last_utime[SMOOTH_MAX_LOGS][SK_N];
     uint64_t total_bytes;
     int64_t window_us;
-    smooth_sample_t *heap;
-    uint32_t heap_n;
+    /* the reorder buffer (smooth_merge.c): heap_n samples in slot[], keyed
+     * by (utime, kind, seq); the keys that arrived in order in a FIFO run,
+     * the others in a min-heap; free slots on a stack */
+    smooth_sample_t *slot;
+    smooth_key_t *run, *heap;
+    uint32_t *free_slot;
+    uint32_t heap_n;                       /* samples held: run_n + hp_n */
+    uint32_t run_head, run_n, hp_n, nfree;
     uint64_t seq;
     int64_t last_out;                      /* utime of the last sample handed out */
     uint8_t last_out_kind;                 /* and its kind (ties: kind order) */

@@ -67,41 +67,76 @@ static void on_bad(void *ctx, const char *path, uint64_t off, uint64_t len, cons
                 why, len);
 }
 
-/* ---- heap of samples, ordered by (utime, kind, seq) ---- */
+/* ---- the reorder buffer, ordered by (utime, kind, seq) ----
+ *
+ * Samples stay in slot[] while held; only their 16-byte keys move.  A key
+ * not before the newest key of the run (the common case: a log is mostly in
+ * time order) is appended to the run, a FIFO that is sorted by
+ * construction; any other key goes to a binary min-heap.  The next sample
+ * out is the smaller of the run's head and the heap's top.  The order is
+ * total (seq is unique), so the samples leave in exactly the order a single
+ * heap of samples gives. */
 
-static int before(const smooth_sample_t *a, const smooth_sample_t *b)
+static inline int key_before(const smooth_key_t *a, const smooth_key_t *b)
 {
-    if (a->utime != b->utime) return a->utime < b->utime;
-    if (a->kind != b->kind) return a->kind < b->kind;
-    return a->seq < b->seq;
+    return a->utime != b->utime ? a->utime < b->utime : a->ks < b->ks;
 }
 
-static void heap_push(smooth_merge_t *m, const smooth_sample_t *s)
+static void held_push(smooth_merge_t *m, const smooth_sample_t *s)
 {
-    uint32_t i = m->heap_n++;
+    uint32_t sl = m->free_slot[--m->nfree];
+    m->slot[sl] = *s;
+    smooth_key_t k = {s->utime, (uint64_t)s->kind << 61 | s->seq << 17 | sl};
+    m->heap_n++;
+    if (m->run_n == 0 ||
+        !key_before(&k, &m->run[(m->run_head + m->run_n - 1) & (SMOOTH_HEAP_CAP - 1)])) {
+        m->run[(m->run_head + m->run_n++) & (SMOOTH_HEAP_CAP - 1)] = k;
+        return;
+    }
+    uint32_t i = m->hp_n++;
     while (i > 0) {
         uint32_t p = (i - 1) / 2;
-        if (!before(s, &m->heap[p])) break;
+        if (!key_before(&k, &m->heap[p])) break;
         m->heap[i] = m->heap[p];
         i = p;
     }
-    m->heap[i] = *s;
+    m->heap[i] = k;
 }
 
-static void heap_pop(smooth_merge_t *m, smooth_sample_t *out)
+/* The smallest key held (heap_n > 0). */
+static const smooth_key_t *held_min(const smooth_merge_t *m)
 {
-    *out = m->heap[0];
-    smooth_sample_t last = m->heap[--m->heap_n];
-    uint32_t i = 0, n = m->heap_n;
-    for (;;) {
-        uint32_t c = 2 * i + 1;
-        if (c >= n) break;
-        if (c + 1 < n && before(&m->heap[c + 1], &m->heap[c])) c++;
-        if (!before(&m->heap[c], &last)) break;
-        m->heap[i] = m->heap[c];
-        i = c;
+    const smooth_key_t *r = m->run_n ? &m->run[m->run_head] : NULL;
+    if (m->hp_n && (!r || key_before(&m->heap[0], r))) return &m->heap[0];
+    return r;
+}
+
+static void held_pop(smooth_merge_t *m, smooth_sample_t *out)
+{
+    smooth_key_t top;
+    const smooth_key_t *r = m->run_n ? &m->run[m->run_head] : NULL;
+    if (r && !(m->hp_n && key_before(&m->heap[0], r))) {
+        top = *r;
+        m->run_head = (m->run_head + 1) & (SMOOTH_HEAP_CAP - 1);
+        m->run_n--;
+    } else {
+        top = m->heap[0];
+        smooth_key_t last = m->heap[--m->hp_n];
+        uint32_t i = 0, n = m->hp_n;
+        for (;;) {
+            uint32_t c = 2 * i + 1;
+            if (c >= n) break;
+            if (c + 1 < n && key_before(&m->heap[c + 1], &m->heap[c])) c++;
+            if (!key_before(&m->heap[c], &last)) break;
+            m->heap[i] = m->heap[c];
+            i = c;
+        }
+        if (n > 0) m->heap[i] = last;
     }
-    if (n > 0) m->heap[i] = last;
+    uint32_t sl = (uint32_t)(top.ks & (SMOOTH_HEAP_CAP - 1));
+    *out = m->slot[sl];
+    m->free_slot[m->nfree++] = sl;
+    m->heap_n--;
 }
 
 int smooth_merge_open(smooth_merge_t *m, int nlogs, const char *const *paths,
@@ -112,11 +147,17 @@ int smooth_merge_open(smooth_merge_t *m, int nlogs, const char *const *paths,
         snprintf(m->err, sizeof m->err, "between 1 and %d logs, not %d", SMOOTH_MAX_LOGS, nlogs);
         return -1;
     }
-    m->heap = malloc(sizeof(smooth_sample_t) * SMOOTH_HEAP_CAP);
-    if (!m->heap) {
+    m->slot = malloc(sizeof(smooth_sample_t) * SMOOTH_HEAP_CAP);
+    m->run = malloc(sizeof(smooth_key_t) * SMOOTH_HEAP_CAP);
+    m->heap = malloc(sizeof(smooth_key_t) * SMOOTH_HEAP_CAP);
+    m->free_slot = malloc(sizeof(uint32_t) * SMOOTH_HEAP_CAP);
+    if (!m->slot || !m->run || !m->heap || !m->free_slot) {
         snprintf(m->err, sizeof m->err, "out of memory for the reorder buffer");
         return -1;
     }
+    /* slots handed out from 0 up, the most recently freed first (few pages touched) */
+    for (uint32_t i = 0; i < SMOOTH_HEAP_CAP; i++) m->free_slot[i] = SMOOTH_HEAP_CAP - 1u - i;
+    m->nfree = SMOOTH_HEAP_CAP;
     m->window_us = (int64_t)llround(window_s * 1e6);
     for (int i = 0; i < nlogs; i++) {
         m->log[i] = malloc(sizeof(lcmlog_t));
@@ -267,7 +308,7 @@ void smooth_sample_from_raw(smooth_sample_u *u, int kind, const smooth_raw_t *ra
 /* Hand out the heap's minimum, or drop it when it is later than allowed. */
 static int emit(smooth_merge_t *m, smooth_sample_t *s)
 {
-    heap_pop(m, s);
+    held_pop(m, s);
     m->have_out = 1;
     m->last_out = s->utime;
     m->last_out_kind = s->kind;
@@ -327,7 +368,7 @@ static void take(smooth_merge_t *m, int li, const smooth_sample_t *s)
                     m->late[s->kind] == 3 ? " (further ones only counted)" : "");
         return;
     }
-    heap_push(m, s);
+    held_push(m, s);
 }
 
 /* The held samples a judge call decided, in arrival order. */
@@ -353,7 +394,7 @@ int smooth_merge_next(smooth_merge_t *m, smooth_sample_t *out)
             }
         if (m->heap_n > 0) {
             if (li < 0) return emit(m, out);
-            if (m->heap[0].utime <= uj_sub_sat(low, m->window_us)) return emit(m, out);
+            if (held_min(m)->utime <= uj_sub_sat(low, m->window_us)) return emit(m, out);
             /* room for one event and every held sample it may release */
             if (m->heap_n >= SMOOTH_HEAP_CAP - UJ_HOLD_MAX - 1) {
                 m->heap_full++;
@@ -376,6 +417,12 @@ int smooth_merge_next(smooth_merge_t *m, smooth_sample_t *out)
             continue;
         }
         smooth_sample_t s;
+        if (m->seq >= SMOOTH_SEQ_MAX) {     /* 1.7e13 samples: not in this universe's logs */
+            snprintf(m->err, sizeof m->err, "%s: byte %" PRIu64 ": more than %llu samples, the "
+                     "reorder buffer's sequence numbers are exhausted", m->path[li], ev.offset,
+                     (unsigned long long)SMOOTH_SEQ_MAX);
+            return -1;
+        }
         if (!decode_event(m, li, &ev, &s)) continue;
         uj_judge(&m->judge[li], s.utime, s.kind, &jr);
         decided(m, li, &jr);
@@ -420,6 +467,11 @@ void smooth_merge_close(smooth_merge_t *m)
         free(m->log[i]);
         m->log[i] = NULL;
     }
+    free(m->slot);
+    free(m->run);
     free(m->heap);
-    m->heap = NULL;
+    free(m->free_slot);
+    m->slot = NULL;
+    m->run = m->heap = NULL;
+    m->free_slot = NULL;
 }
