@@ -73,13 +73,14 @@ test-smooth: $(BUILD)/bin/aidnav-smooth $(BUILD)/tests/aidnav-lcmdump $(BUILD)/b
 
 TEST_SUITES += test-lcmlog test-utime-judge test-smooth
 
-# Benchmark: a 6-hour simulated mission (aidnav-sim, not committed), then
-# end-to-end aidnav-smooth; build/bench/smooth.json.
+# Benchmark: 1-, 6- and 24-hour simulated missions (aidnav-sim, not
+# committed) through aidnav-smooth, with its peers (cat, the liblcm read loop
+# of mk/smoothbench.mk) in the same run; build/bench/smooth.json.
 bench-smooth: $(BUILD)/bin/aidnav-smooth $(BUILD)/bin/aidnav-sim $(BUILD)/bench/maxrss
 	@mkdir -p $(BUILD)/bench
 	PYTHONPATH="$(CURDIR)/$(LCMGEN_PY):$(CURDIR)/tools" \
 	$(PY) tests/python/bench_smooth.py --bin $(BUILD)/bin --work $(BUILD)/bench/smooth-work \
-	    --out $(BUILD)/bench/smooth.json --maxrss $(BUILD)/bench/maxrss
+	    --out $(BUILD)/bench/smooth.json --maxrss $(BUILD)/bench/maxrss --peer $(BUILD)/bench/lcm_read_peer
 
 BENCHES += bench-smooth
 
@@ -91,4 +92,4 @@ smooth-golden: $(BUILD)/bin/aidnav-smooth
 	@git diff --stat -- fixtures/mission-small/smoothed.csv || true
 HELP_LINES += "make~test-smooth~~~~~aidnav-smooth~tests~(round~trip,~corruption,~merge,~exports,~golden)"
 HELP_LINES += "make~smooth-golden~~~regenerate~fixtures/mission-small/smoothed.csv~(review~the~diff)"
-HELP_LINES += "make~bench-smooth~~~~6-hour~mission~through~aidnav-smooth:~build/bench/smooth.json"
+HELP_LINES += "make~bench-smooth~~~~1/6/24-hour~missions,~aidnav-smooth~vs~liblcm~read~and~cat:~build/bench/smooth.json"

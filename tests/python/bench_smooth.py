@@ -1,12 +1,33 @@
-"""Benchmark of aidnav-smooth end to end (make bench-smooth).
+"""Benchmark of aidnav-smooth end to end against its peers (make bench-smooth).
 
-Simulates a 6-hour mission and a 1-hour one with aidnav-sim (MRU 50 Hz,
-compass 10 Hz, DVL 5 Hz, depth 1 Hz, fixes 1 Hz, plus NAV_TRUTH 10 Hz; not
-committed, regenerated when missing), runs aidnav-smooth on each three times
-writing the LCM output, the CSV and the SBET, and records the median wall
-time and the peak RSS (getrusage of the child).  Peak RSS of the 1-hour run
-is recorded beside the 6-hour one: memory must not depend on mission length.
-Writes build/bench/smooth.json and prints a table."""
+Simulates 1-, 6- and 24-hour missions with aidnav-sim (MRU 50 Hz, compass
+10 Hz, DVL 5 Hz, depth 1 Hz, fixes 1 Hz, plus NAV_TRUTH 10 Hz; not
+committed, regenerated when missing) and times, in the same run, on each:
+
+  cat          `cat LOG > /dev/null`: the bytes moved, nothing else;
+  liblcm_read  tests/bench/lcm_read_peer.c: liblcm's
+               lcm_eventlog_read_next_event in a loop and the lcm-gen C
+               decoders of the five input channels (what a user would write
+               instead of aidnav-smooth merely to read the log);
+  smooth       aidnav-smooth LOG -o OUT.lcmlog (every epoch's NAV_DEADRECKON,
+               NAV_FILTERED, NAV_SMOOTHED: the forward pass, the smoother);
+  smooth_csv_sbet  the same with --csv and --sbet (the SBET's smrmsg, JSON
+               sidecar and export log included).
+
+The programs are run interleaved, round after round (the order rotated each
+round), so that the machine's load falls on all of them alike; each one's
+figure is its best (minimum) wall time over the rounds, the median beside
+it.  Outputs are removed before every aidnav-smooth run (a fresh output, as
+in use: replacing an existing file by rename makes ext4 write the old one
+back first, a cost of the benchmark's repetition, not of the tool).  The
+page cache is warm for every program (the log was just read by the previous
+one).  Peak RSS comes from the small maxrss launcher (getrusage of its
+child): memory must not depend on the mission's length.
+
+build/bench/smooth.json leads with the ratios of aidnav-smooth's wall time
+to its peers' (ratio_vs_liblcm_read, ratio_vs_cat; per mission, without and
+with the exports), then the peak RSS, then the absolute times and rates.
+A table goes to stdout."""
 import argparse
 import json
 import os
@@ -17,15 +38,50 @@ import subprocess
 import sys
 import time
 
+HOURS = (1, 6, 24)
+TARGETS = {"ratio_vs_liblcm_read": {"smooth": 0.25, "smooth_csv_sbet": 0.4},
+           "hours": [6, 24]}
+OUTPUTS = ("out.lcmlog", "out.csv", "out.sbet", "out.smrmsg", "out.sbet.json", "out.export.log")
 
-def run_once(smooth, log, work, maxrss):
+
+def clean(work):
+    for f in OUTPUTS:
+        (work / f).unlink(missing_ok=True)
+
+
+def timed(args, **kw):
+    t = time.perf_counter()
+    p = subprocess.run(args, **kw)
+    return time.perf_counter() - t, p
+
+
+def run_cat(log, work, maxrss):
+    with open(os.devnull, "wb") as null:
+        wall, p = timed(["cat", str(log)], stdout=null)
+    if p.returncode != 0:
+        sys.exit(f"bench-smooth: cat {log} failed")
+    return wall, None, None
+
+
+def run_peer(peer, maxrss, log):
+    # Through the maxrss launcher too (its own few hundred kB are the floor).
+    wall, p = timed([str(maxrss), str(peer), str(log)], stdout=subprocess.PIPE,
+                    stderr=subprocess.PIPE, text=True)
+    if p.returncode != 0:
+        sys.exit(f"bench-smooth: {peer} failed: {p.stderr}")
+    events = int(re.search(r"events (\d+)", p.stdout).group(1))
+    rss = int(re.search(r"maxrss_kb (\d+)", p.stderr).group(1))
+    return wall, rss, events
+
+
+def run_smooth(smooth, maxrss, log, work, exports):
     # Through the small maxrss launcher: Linux carries ru_maxrss across exec,
     # so a child forked from this Python process would report Python's pages.
-    args = [str(maxrss), str(smooth), str(log), "-o", str(work / "out.lcmlog"), "--csv", str(work / "out.csv"),
-            "--sbet", str(work / "out.sbet")]
-    t = time.perf_counter()
-    p = subprocess.run(args, stderr=subprocess.PIPE, text=True)
-    wall = time.perf_counter() - t
+    clean(work)
+    args = [str(maxrss), str(smooth), str(log), "-o", str(work / "out.lcmlog")]
+    if exports:
+        args += ["--csv", str(work / "out.csv"), "--sbet", str(work / "out.sbet")]
+    wall, p = timed(args, stderr=subprocess.PIPE, text=True)
     err = p.stderr
     if p.returncode != 0:
         sys.exit(f"bench-smooth: aidnav-smooth failed: {err}")
@@ -37,52 +93,111 @@ def run_once(smooth, log, work, maxrss):
 def mission(sim, work, seconds):
     log = work / f"mission-{seconds}s.lcmlog"
     if not log.exists():
+        tmp = log.with_suffix(".partial")
         subprocess.run([str(sim), "--scenario", "paper", "--seed", "1", "--duration", str(seconds),
-                        "-o", str(log), "--quiet"], check=True)
+                        "-o", str(tmp), "--quiet"], check=True)
+        tmp.rename(log)
     return log
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--bin", required=True)
     ap.add_argument("--work", required=True)
     ap.add_argument("--out", required=True)
-    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--runs", type=int, default=5, help="rounds per mission (best-of-N)")
+    ap.add_argument("--hours", default=",".join(map(str, HOURS)), help="missions, comma-separated")
     ap.add_argument("--maxrss", required=True, help="the build/bench/maxrss launcher")
+    ap.add_argument("--peer", required=True, help="the build/bench/lcm_read_peer program")
     a = ap.parse_args()
     b = pathlib.Path(a.bin)
     work = pathlib.Path(a.work)
     work.mkdir(parents=True, exist_ok=True)
+    hours = [int(h) for h in a.hours.split(",")]
+    progs = {
+        "cat": lambda log: run_cat(log, work, a.maxrss),
+        "liblcm_read": lambda log: run_peer(a.peer, a.maxrss, log),
+        "smooth": lambda log: run_smooth(b / "aidnav-smooth", a.maxrss, log, work, False),
+        "smooth_csv_sbet": lambda log: run_smooth(b / "aidnav-smooth", a.maxrss, log, work, True),
+    }
+    names = list(progs)
     res = {}
-    for hours in (1, 6):
-        log = mission(b / "aidnav-sim", work, hours * 3600)
-        runs = [run_once(b / "aidnav-smooth", log, work, a.maxrss) for _ in range(a.runs)]
-        wall = statistics.median(r[0] for r in runs)
-        res[hours] = dict(wall_s=wall, peak_rss_kb=max(r[1] for r in runs), events=runs[0][2],
-                          input_bytes=log.stat().st_size)
-    six = res[6]
+    for h in hours:
+        log = mission(b / "aidnav-sim", work, h * 3600)
+        runs = {n: [] for n in names}
+        for r in range(a.runs):
+            order = names[r % len(names):] + names[:r % len(names)]
+            for n in order:
+                runs[n].append(progs[n](log))
+        ev = {runs[n][0][2] for n in ("liblcm_read", "smooth", "smooth_csv_sbet")}
+        if len(ev) != 1:
+            sys.exit(f"bench-smooth: {log}: the programs read different event counts {sorted(ev)}")
+        res[h] = dict(runs=runs, events=ev.pop(), input_bytes=log.stat().st_size)
+
+    def best(h, n):
+        return min(x[0] for x in res[h]["runs"][n])
+
+    def key(h):
+        return f"{h}h"
+
+    ratios_lcm, ratios_cat, rss, walls, rates, met = {}, {}, {}, {}, {}, {}
+    for h in hours:
+        ratios_lcm[key(h)] = {n: round(best(h, n) / best(h, "liblcm_read"), 3)
+                              for n in ("smooth", "smooth_csv_sbet")}
+        ratios_cat[key(h)] = {n: round(best(h, n) / best(h, "cat"), 1)
+                              for n in ("smooth", "smooth_csv_sbet")}
+        rss[key(h)] = {n: max(x[1] for x in res[h]["runs"][n])
+                       for n in ("liblcm_read", "smooth", "smooth_csv_sbet")}
+        walls[key(h)] = {n: {"best_s": round(best(h, n), 3),
+                             "median_s": round(statistics.median(x[0] for x in res[h]["runs"][n]), 3)}
+                         for n in names}
+        rates[key(h)] = {n: {"input_messages_per_s": round(res[h]["events"] / best(h, n)),
+                             "input_mb_per_s": round(res[h]["input_bytes"] / best(h, n) / 1e6, 1)}
+                         for n in names}
+        if h in TARGETS["hours"]:
+            met[key(h)] = {n: ratios_lcm[key(h)][n] <= lim
+                           for n, lim in TARGETS["ratio_vs_liblcm_read"].items()}
+    smooth_rss = [rss[key(h)][n] for h in hours for n in ("smooth", "smooth_csv_sbet")]
     out = {
-        "hours": 6,
-        "input_messages": six["events"],
-        "input_bytes": six["input_bytes"],
-        "wall_s": round(six["wall_s"], 3),
-        "input_messages_per_s": round(six["events"] / six["wall_s"]),
-        "peak_rss_kb": six["peak_rss_kb"],
-        "peak_rss_kb_1h": res[1]["peak_rss_kb"],
-        "wall_s_1h": round(res[1]["wall_s"], 3),
+        "ratio_vs_liblcm_read": ratios_lcm,
+        "ratio_vs_cat": ratios_cat,
+        "target_ratio_vs_liblcm_read": {"missions": [key(h) for h in TARGETS["hours"]],
+                                        **TARGETS["ratio_vs_liblcm_read"]},
+        "target_met": met,
+        "peak_rss_kb": rss,
+        "peak_rss_kb_smooth_max_over_min": round(max(smooth_rss) / min(smooth_rss), 3),
+        "wall_s": walls,
+        "rates": rates,
+        "missions": {key(h): {"input_messages": res[h]["events"], "input_bytes": res[h]["input_bytes"]}
+                     for h in hours},
         "runs": a.runs,
-        "outputs": "OUT.lcmlog (DR, filtered, smoothed per epoch) + CSV + SBET/smrmsg",
-        "targets": {"input_messages_per_s": ">= 1e6", "peak_rss_kb": "< 65536, independent of hours"},
+        "method": "interleaved rounds (order rotated), best-of-N wall time; page cache warm; "
+                  "outputs removed before each aidnav-smooth run",
+        "programs": {"cat": "cat LOG > /dev/null",
+                     "liblcm_read": "tests/bench/lcm_read_peer.c: lcm_eventlog_read_next_event + "
+                                    "lcm-gen C decoders of the 5 input channels",
+                     "smooth": "aidnav-smooth LOG -o OUT.lcmlog (DR, filtered, smoothed per epoch)",
+                     "smooth_csv_sbet": "the same + --csv + --sbet (smrmsg, sidecar, export log)"},
     }
     pathlib.Path(a.out).write_text(json.dumps(out, indent=1) + "\n")
-    print(f"{'mission':>8} {'messages':>10} {'wall s':>8} {'M msg/s':>8} {'peak RSS MB':>12}")
-    for h in (1, 6):
-        r = res[h]
-        print(f"{h:>6} h {r['events']:>10} {r['wall_s']:>8.2f} {r['events'] / r['wall_s'] / 1e6:>8.2f}"
-              f" {r['peak_rss_kb'] / 1024:>12.1f}")
+    print(f"{'mission':>8} {'messages':>10} {'program':>16} {'best s':>8} {'median s':>9} {'M msg/s':>8}"
+          f" {'vs liblcm':>10} {'vs cat':>7} {'peak RSS MB':>12}")
+    for h in hours:
+        for n in names:
+            rl = ratios_lcm[key(h)].get(n)
+            rc = ratios_cat[key(h)].get(n)
+            r_ = rss[key(h)].get(n)
+            print(f"{h:>6} h {res[h]['events']:>10} {n:>16} {walls[key(h)][n]['best_s']:>8.3f}"
+                  f" {walls[key(h)][n]['median_s']:>9.3f}"
+                  f" {rates[key(h)][n]['input_messages_per_s'] / 1e6:>8.2f}"
+                  f" {'' if rl is None else f'{rl:.3f}':>10} {'' if rc is None else f'{rc:.1f}':>7}"
+                  f" {'' if r_ is None else f'{r_ / 1024:.1f}':>12}")
+    print(f"bench-smooth: target ratio_vs_liblcm_read <= {TARGETS['ratio_vs_liblcm_read']['smooth']}"
+          f" (no exports), <= {TARGETS['ratio_vs_liblcm_read']['smooth_csv_sbet']} (CSV + SBET) for "
+          + ", ".join(key(h) for h in TARGETS["hours"]) + ": "
+          + ", ".join(f"{k} {n} {'met' if ok else 'NOT met'}" for k, v in met.items() for n, ok in v.items()))
     print(f"bench-smooth: wrote {a.out}")
-    for f in ("out.lcmlog", "out.csv", "out.sbet", "out.smrmsg", "out.sbet.json"):
-        (work / f).unlink(missing_ok=True)
+    clean(work)
 
 
 if __name__ == "__main__":
