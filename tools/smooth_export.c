@@ -75,12 +75,20 @@ void smooth_export_log_path(const char *sbet, char *out, size_t n)
         snprintf(out, n, "%s.export.log", sbet);
 }
 
+/* The streamed files are written in 256 kB blocks, not stdio's 4 kB: the
+ * buffers of one export object at a time (aidnav-smooth has one), taken at
+ * its open and given back by its close or abort; another object opened
+ * meanwhile gets stdio's default buffers. */
+static char io_bufs[X_GEO + 1][256 << 10];
+static const smooth_export_t *io_owner;
+
 static FILE *open_one(smooth_export_t *x, int slot, const char *path, const char *mode)
 {
     snprintf(x->final_[slot], sizeof x->final_[slot], "%s", path);
     snprintf(x->tmp[slot], sizeof x->tmp[slot], "%s.partial", path);
     FILE *f = fopen(x->tmp[slot], mode);
     if (!f) snprintf(x->err, sizeof x->err, "%s: cannot create: %s", x->tmp[slot], strerror(errno));
+    else if (slot <= X_GEO && io_owner == x) setvbuf(f, io_bufs[slot], _IOFBF, sizeof io_bufs[slot]);
     return f;
 }
 
@@ -94,6 +102,7 @@ int smooth_export_open(smooth_export_t *x, const smooth_config_t *c)
     x->sigma_depth = c->depth_sigma;
     x->leap_seconds = c->leap_seconds;
     x->rate_hz = c->rate_hz;
+    if (!io_owner) io_owner = x;
     if (x->csv) {
         if (!(x->fcsv = open_one(x, X_CSV, x->csv, "w"))) return -1;
         fprintf(x->fcsv, "utime,latitude_deg,longitude_deg,depth_m,north_m,east_m,heading_rad,"
@@ -131,6 +140,9 @@ int smooth_export_open(smooth_export_t *x, const smooth_config_t *c)
 static void put_le(FILE *f, const double *v, int n)
 {
     /* little-endian float64 regardless of the host */
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    fwrite(v, 8, (size_t)n, f);
+#else
     uint8_t b[17 * 8];
     for (int i = 0; i < n; i++) {
         uint64_t u;
@@ -138,6 +150,7 @@ static void put_le(FILE *f, const double *v, int n)
         for (int j = 0; j < 8; j++) b[i * 8 + j] = (uint8_t)(u >> (8 * j));
     }
     fwrite(b, 8, (size_t)n, f);
+#endif
 }
 
 /*
@@ -160,12 +173,23 @@ static char *put_fixed(char *p, double v, int dec)
     } else if (n == 0 && signbit(v) && sc <= -0.5) {
         *p++ = '-';
     }
+    /* the digits, least significant first, two at a time (k > dec: a
+     * leading zero before the point) */
+    static const char d2[] = "00010203040506070809101112131415161718192021222324252627282930313233343536373839"
+                             "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
+                             "8081828384858687888990919293949596979899";
     char tmp[24];
     int k = 0;
-    do {
-        tmp[k++] = (char)('0' + n % 10);
-        n /= 10;
-    } while (n > 0 || k <= dec);
+    unsigned long long u = (unsigned long long)n;
+    while (u >= 100) {
+        const unsigned r = (unsigned)(u % 100);
+        u /= 100;
+        tmp[k++] = d2[2 * r + 1];
+        tmp[k++] = d2[2 * r];
+    }
+    tmp[k++] = (char)('0' + u % 10);
+    if (u >= 10) tmp[k++] = (char)('0' + u / 10);
+    while (k <= dec) tmp[k++] = '0';
     while (k > dec) *p++ = tmp[--k];
     if (dec > 0) {
         *p++ = '.';
@@ -372,6 +396,7 @@ int smooth_export_close(smooth_export_t *x)
     r |= finish_one(x, X_SMR, &x->fsmr);
     r |= finish_one(x, X_FNV, &x->ffnv);
     r |= finish_one(x, X_GEO, &x->fgeo);
+    if (io_owner == x) io_owner = NULL;    /* every file with one of its buffers is closed */
     if (r) return -1;
     if (x->fjson) {
         char smr[1100], lg[1100], day[16];
@@ -476,4 +501,5 @@ void smooth_export_abort(smooth_export_t *x)
         *fs[i] = NULL;
         if (x->tmp[i][0]) unlink(x->tmp[i]);
     }
+    if (io_owner == x) io_owner = NULL;
 }
