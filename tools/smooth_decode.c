@@ -6,6 +6,8 @@
  */
 #include "smooth_decode.h"
 
+#include <string.h>
+
 #include "aidnav_attitude_t.h"
 #include "aidnav_depth_t.h"
 #include "aidnav_dvl_t.h"
@@ -42,7 +44,64 @@ const char *smooth_kind_type(int k)
     return (k >= 0 && k < SK_N) ? names[k] : "?";
 }
 
+/* The wire layout of every input type (lcmtypes/, one .lcm each): the fingerprint,
+ * int64 utime, n_double float64 fields in .lcm order, then (dvl_t only) the
+ * boolean bottom_lock; all big-endian, fixed size.  smooth_decode reads it
+ * directly (no per-field calls); tests/c/test_smooth_decode.c checks it
+ * against the lcm-gen decoders on random messages, and smooth_decode itself
+ * checks the layout's sizes against lcm-gen's encoded sizes once: should a
+ * changed .lcm not match them, it decodes with lcm-gen's code instead. */
+static const int n_double[SK_N] = {5, 1, 3, 1, 6};
+
+static int layout_size(int k)
+{
+    return 16 + 8 * n_double[k] + (k == SK_DVL);
+}
+
+int smooth_decode_layout_ok(void)
+{
+    for (int k = 0; k < SK_N; k++)
+        if (layout_size(k) != smooth_kind_size(k)) return 0;
+    return 1;
+}
+
+static uint64_t be64u(const uint8_t *p)
+{
+    uint64_t v;
+    memcpy(&v, p, 8);
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    v = __builtin_bswap64(v);
+#elif !(defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__)
+    v = 0;
+    for (int i = 0; i < 8; i++) v = (v << 8) | p[i];
+#endif
+    return v;
+}
+
 int smooth_decode(int k, const void *data, int len, smooth_raw_t *o)
+{
+    static _Atomic int layout;         /* 0 not checked yet, 1 ok, -1 not lcm-gen's */
+    const uint8_t *p = data;
+    int i;
+    if (layout == 0) layout = smooth_decode_layout_ok() ? 1 : -1;
+    if (layout < 0) return smooth_decode_lcmgen(k, data, len, o);
+    o->flag = 0;
+    for (i = 0; i < 6; i++) o->v[i] = 0.0;
+    if (k < 0 || k >= SK_N) return -1;
+    const int size = layout_size(k);
+    /* as lcm-gen's *_decode: too short or another fingerprint: -1 */
+    if (len < size || (int64_t)be64u(p) != smooth_kind_hash(k)) return -1;
+    o->utime = (int64_t)be64u(p + 8);
+    for (i = 0; i < n_double[k]; i++) {
+        uint64_t u = be64u(p + 16 + 8 * i);
+        memcpy(&o->v[i], &u, 8);
+    }
+    if (k == SK_DVL) o->flag = p[16 + 8 * 3] != 0;
+    return size;
+}
+
+/* The lcm-gen decoders, the reference of smooth_decode (the tests). */
+int smooth_decode_lcmgen(int k, const void *data, int len, smooth_raw_t *o)
 {
     int r = -1, i;
     o->flag = 0;

@@ -6,7 +6,8 @@
  * "aidnav_attitude_t"; the core's sample structs were renamed
  * aidnav_*_in_t so both can now meet in one translation unit, but keeping
  * the wire decoding in one place still keeps the rest of the tool free of
- * lcm-gen types.  This unit decodes into neutral plain values,
+ * lcm-gen types.  This unit decodes into neutral plain values (directly
+ * from the fixed wire layout, checked against lcm-gen's decoders),
  * smooth_merge.c builds the core's samples from them.
  */
 #ifndef AIDNAV_SMOOTH_DECODE_H
@@ -35,7 +36,13 @@ int64_t smooth_kind_hash(int kind);
 int smooth_kind_size(int kind);
 /* LCM type name, e.g. "aidnav.dvl_t". */
 const char *smooth_kind_type(int kind);
-/* Decode (fingerprint checked by lcm-gen): bytes consumed, or < 0. */
+/* Decode (fingerprint checked): bytes consumed, or < 0 (too short, another
+ * fingerprint, unknown kind), as lcm-gen's *_decode; reads the wire layout
+ * directly (smooth_decode.c), the same values bit for bit. */
 int smooth_decode(int kind, const void *data, int len, smooth_raw_t *out);
+/* The same with the lcm-gen decoders (the reference, for the tests). */
+int smooth_decode_lcmgen(int kind, const void *data, int len, smooth_raw_t *out);
+/* 1 when the direct decoder's layout has lcm-gen's size for every kind. */
+int smooth_decode_layout_ok(void);
 
 #endif /* AIDNAV_SMOOTH_DECODE_H */

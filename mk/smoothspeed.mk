@@ -1,0 +1,27 @@
+# aidnav-smooth's speed (issue 17; read after mk/smooth.mk, whose variables
+# it uses).
+#
+# The peer of aidnav-smooth in bench-smooth: a plain liblcm read loop with
+# the lcm-gen C decoders (tests/bench/lcm_read_peer.c), built like a user's
+# program would be (-O2, the static liblcm of the pinned wheel).
+$(BUILD)/bench/lcm_read_peer: tests/bench/lcm_read_peer.c $(SMOOTH_LCMGEN_OBJS) $(LCMGEN_STAMP)
+	@mkdir -p $(@D)
+	$(CC) $(TOOL_CFLAGS) -I$(LCMGEN_C) -I$(LCM_WHEEL_INC) $< $(SMOOTH_LCMGEN_OBJS) \
+	    $(LCM_WHEEL_LDLIBS) -o $@
+
+bench-smooth: $(BUILD)/bench/lcm_read_peer
+
+# The direct decoder of the input messages against the lcm-gen decoders
+# (cmocka, with the sanitizers).
+$(BUILD)/tests/test_smooth_decode: tests/c/test_smooth_decode.c tools/smooth_decode.c tools/smooth_decode.h $(LCMGEN_STAMP)
+	@mkdir -p $(@D)
+	$(CC) $(TEST_CFLAGS) $(SAN_FLAGS) -Itools -I$(LCMGEN_C) -I$(LCM_WHEEL_INC) tests/c/test_smooth_decode.c \
+	    tools/smooth_decode.c $(patsubst %,$(LCMGEN_C)/aidnav_%.c,attitude_t depth_t dvl_t heading_t position_fix_t) \
+	    -o $@ -lcmocka
+
+.PHONY: test-smooth-decode
+test-smooth-decode: $(BUILD)/tests/test_smooth_decode
+	@tests/run_suite.sh test-smooth-decode $(BUILD)/tests/test_smooth_decode
+
+TEST_SUITES += test-smooth-decode
+HELP_LINES += "make~test-smooth-decode~the~direct~input~decoder~against~lcm-gen's"
