@@ -105,6 +105,8 @@ typedef struct {
     uint32_t heap_n;                       /* samples held: run_n + hp_n */
     uint32_t run_head, run_n, hp_n, nfree;
     uint64_t seq;
+    int kind_size[SK_N];                   /* smooth_kind_size, smooth_kind_hash */
+    int64_t kind_hash[SK_N];
     int64_t last_out;                      /* utime of the last sample handed out */
     uint8_t last_out_kind;                 /* and its kind (ties: kind order) */
     int have_out;

@@ -45,8 +45,15 @@
 
 #define DEG (M_PI / 180.0)
 
-const char *const smooth_kind_channel[SK_N] = {"ATTITUDE", "DEPTH", "DVL", "HEADING",
-                                               "POSITION_FIX"};
+#define CH_ATT "ATTITUDE"
+#define CH_DEP "DEPTH"
+#define CH_DVL "DVL"
+#define CH_HDG "HEADING"
+#define CH_FIX "POSITION_FIX"
+const char *const smooth_kind_channel[SK_N] = {CH_ATT, CH_DEP, CH_DVL, CH_HDG, CH_FIX};
+static const uint32_t kind_channel_len[SK_N] = {sizeof CH_ATT - 1, sizeof CH_DEP - 1,
+                                                sizeof CH_DVL - 1, sizeof CH_HDG - 1,
+                                                sizeof CH_FIX - 1};
 static const char *const output_channels[] = {"NAV_TRUTH", "NAV_DEADRECKON", "NAV_FILTERED",
                                               "NAV_SMOOTHED"};
 
@@ -137,6 +144,16 @@ static void held_pop(smooth_merge_t *m, smooth_sample_t *out)
     *out = m->slot[sl];
     m->free_slot[m->nfree++] = sl;
     m->heap_n--;
+#if defined(__GNUC__)
+    /* the next one out is most likely the run's head: written a reorder
+     * window ago, out of the cache by now; fetched while the navigator
+     * works on this one */
+    if (m->run_n) {
+        const char *nx = (const char *)&m->slot[m->run[m->run_head].ks & (SMOOTH_HEAP_CAP - 1)];
+        __builtin_prefetch(nx);
+        __builtin_prefetch(nx + sizeof(smooth_sample_t) - 1);
+    }
+#endif
 }
 
 int smooth_merge_open(smooth_merge_t *m, int nlogs, const char *const *paths,
@@ -159,6 +176,10 @@ int smooth_merge_open(smooth_merge_t *m, int nlogs, const char *const *paths,
     for (uint32_t i = 0; i < SMOOTH_HEAP_CAP; i++) m->free_slot[i] = SMOOTH_HEAP_CAP - 1u - i;
     m->nfree = SMOOTH_HEAP_CAP;
     m->window_us = (int64_t)llround(window_s * 1e6);
+    for (int k = 0; k < SK_N; k++) {
+        m->kind_size[k] = smooth_kind_size(k);
+        m->kind_hash[k] = smooth_kind_hash(k);
+    }
     for (int i = 0; i < nlogs; i++) {
         m->log[i] = malloc(sizeof(lcmlog_t));
         if (!m->log[i]) {
@@ -189,7 +210,7 @@ int smooth_merge_open(smooth_merge_t *m, int nlogs, const char *const *paths,
 static void count_channel(smooth_merge_t *m, const char *name)
 {
     for (int i = 0; i < m->nchan; i++)
-        if (strcmp(m->chan[i].name, name) == 0) {
+        if (m->chan[i].name[0] == name[0] && strcmp(m->chan[i].name, name) == 0) {
             m->chan[i].count++;
             return;
         }
@@ -206,7 +227,8 @@ static int decode_event(smooth_merge_t *m, int li, const lcmlog_event_t *ev, smo
 {
     int k;
     for (k = 0; k < SK_N; k++)
-        if (strcmp(ev->channel, smooth_kind_channel[k]) == 0) break;
+        if (ev->channel_len == kind_channel_len[k] &&
+            memcmp(ev->channel, smooth_kind_channel[k], kind_channel_len[k]) == 0) break;
     if (k == SK_N) {
         size_t j;
         for (j = 0; j < sizeof output_channels / sizeof output_channels[0]; j++)
@@ -217,8 +239,8 @@ static int decode_event(smooth_merge_t *m, int li, const lcmlog_event_t *ev, smo
         if (!ev->data) m->large_events++;
         return 0;
     }
-    int need = smooth_kind_size(k);
-    int64_t want = smooth_kind_hash(k);
+    int need = m->kind_size[k];
+    int64_t want = m->kind_hash[k];
     if (!ev->data) {
         /* over LCMLOG_LOAD_MAX, not loaded: cannot be this fixed-size type;
          * refused like any wrong length, the reader resynchronises inside */
