@@ -16,6 +16,21 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+static uint32_t be32(const uint8_t *p)
+{
+    uint32_t v;
+    memcpy(&v, p, 4);
+    return __builtin_bswap32(v);
+}
+
+static int64_t be64(const uint8_t *p)
+{
+    uint64_t v;
+    memcpy(&v, p, 8);
+    return (int64_t)__builtin_bswap64(v);
+}
+#else
 static uint32_t be32(const uint8_t *p)
 {
     return ((uint32_t)p[0] << 24) | ((uint32_t)p[1] << 16) |
@@ -28,6 +43,7 @@ static int64_t be64(const uint8_t *p)
     for (int i = 0; i < 8; i++) v = (v << 8) | p[i];
     return (int64_t)v;
 }
+#endif
 
 /* Make at least n bytes available from pos if the file has them; returns the
  * number available (less than n only at the end of the file). */
@@ -158,7 +174,14 @@ static int plausible_at(lcmlog_t *lg, uint64_t at, char *why, size_t whylen)
     char w2[160];
     const char *bad = check_header_t(q, (uint32_t)got, &c2, &d2, why ? w2 : NULL, sizeof w2,
                                      &trunc);
-    if (!bad || (trunc && got == left && (got < 4 || be32(q) == LCMLOG_SYNC))) return 1;
+    if (!bad) {
+        /* a whole plausible header: the next lcmlog_next there need not check it again */
+        lg->checked_at = at + 1u;
+        lg->checked_cl = c2;
+        lg->checked_dl = d2;
+        return 1;
+    }
+    if (trunc && got == left && (got < 4 || be32(q) == LCMLOG_SYNC)) return 1;
     if (why) snprintf(why, whylen, "%s", bad);
     return 0;
 }
@@ -224,6 +247,7 @@ static void flush_bad(lcmlog_t *lg, uint64_t upto)
 int lcmlog_open(lcmlog_t *lg, const char *path, lcmlog_bad_fn on_bad, void *ctx)
 {
     memset(lg, 0, offsetof(lcmlog_t, buf));
+    lg->checked_at = 0;
     lg->base = 0;
     lg->pos = lg->end = 0;
     lg->eof = lg->in_bad = lg->have_last = lg->io_error = 0;
@@ -276,8 +300,16 @@ int lcmlog_next(lcmlog_t *lg, lcmlog_event_t *ev)
         const uint8_t *p = lg->buf + lg->pos;
         uint64_t off = lg->base + lg->pos;
         uint32_t cl = 0, dl = 0;
-        /* (inside a bad span its reason is not wanted: the span's is its first byte's) */
-        const char *bad = check_header(p, avail, &cl, &dl, lg->in_bad ? NULL : why, sizeof why);
+        /* (inside a bad span its reason is not wanted: the span's is its first
+         * byte's; a header plausible_at found whole and plausible is not
+         * checked twice: the bytes at a file offset do not change) */
+        const char *bad = NULL;
+        if (lg->checked_at == off + 1u) {
+            cl = lg->checked_cl;
+            dl = lg->checked_dl;
+        } else {
+            bad = check_header(p, avail, &cl, &dl, lg->in_bad ? NULL : why, sizeof why);
+        }
         uint64_t total = (uint64_t)LCMLOG_HEADER + cl + dl;
         int large = dl > LCMLOG_LOAD_MAX;
         int past_end = !bad && lg->size != UINT64_MAX && off + total > lg->size;

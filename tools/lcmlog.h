@@ -93,6 +93,9 @@ typedef struct {
     uint64_t last_offset;
     int have_last;
     int last_large;                       /* its data were skipped unread */
+    /* the last whole header found plausible (file offset + 1; 0 none) */
+    uint64_t checked_at;
+    uint32_t checked_cl, checked_dl;
     lcmlog_bad_fn on_bad;
     void *on_bad_ctx;
     /* counters */

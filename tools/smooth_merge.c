@@ -59,8 +59,14 @@ static const char *const output_channels[] = {"NAV_TRUTH", "NAV_DEADRECKON", "NA
 
 static int64_t be64(const uint8_t *p)
 {
-    uint64_t v = 0;
+    uint64_t v;
+    memcpy(&v, p, 8);
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    v = __builtin_bswap64(v);
+#elif !(defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__)
+    v = 0;
     for (int i = 0; i < 8; i++) v = (v << 8) | p[i];
+#endif
     return (int64_t)v;
 }
 
@@ -277,7 +283,6 @@ static int decode_event(smooth_merge_t *m, int li, const lcmlog_event_t *ev, smo
     }
     count_channel(m, ev->channel);
     smooth_raw_t raw;
-    memset(s, 0, sizeof *s);
     int r = smooth_decode(k, ev->data, (int)ev->data_len, &raw);
     if (r != (int)ev->data_len) {     /* cannot happen after the checks above */
         m->bad_length[k]++;
