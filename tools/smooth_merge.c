@@ -213,10 +213,12 @@ int smooth_merge_open(smooth_merge_t *m, int nlogs, const char *const *paths,
     return 0;
 }
 
-static void count_channel(smooth_merge_t *m, const char *name)
+/* (name: len bytes and its NUL; the table's names are NUL-padded buffers
+ * of LCMLOG_CHANNEL_MAX + 1 >= len + 1 bytes) */
+static void count_channel(smooth_merge_t *m, const char *name, uint32_t len)
 {
     for (int i = 0; i < m->nchan; i++)
-        if (m->chan[i].name[0] == name[0] && strcmp(m->chan[i].name, name) == 0) {
+        if (m->chan[i].name[0] == name[0] && memcmp(m->chan[i].name, name, len + 1u) == 0) {
             m->chan[i].count++;
             return;
         }
@@ -239,7 +241,7 @@ static int decode_event(smooth_merge_t *m, int li, const lcmlog_event_t *ev, smo
         size_t j;
         for (j = 0; j < sizeof output_channels / sizeof output_channels[0]; j++)
             if (strcmp(ev->channel, output_channels[j]) == 0) break;
-        count_channel(m, ev->channel);
+        count_channel(m, ev->channel, ev->channel_len);
         if (j < sizeof output_channels / sizeof output_channels[0]) m->ignored_events++;
         else m->unknown_events++;
         if (!ev->data) m->large_events++;
@@ -281,7 +283,7 @@ static int decode_event(smooth_merge_t *m, int li, const lcmlog_event_t *ev, smo
         lcmlog_reject(m->log[li], why);
         return 0;
     }
-    count_channel(m, ev->channel);
+    count_channel(m, ev->channel, ev->channel_len);
     smooth_raw_t raw;
     int r = smooth_decode(k, ev->data, (int)ev->data_len, &raw);
     if (r != (int)ev->data_len) {     /* cannot happen after the checks above */
