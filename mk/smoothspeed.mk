@@ -25,3 +25,20 @@ test-smooth-decode: $(BUILD)/tests/test_smooth_decode
 
 TEST_SUITES += test-smooth-decode
 HELP_LINES += "make~test-smooth-decode~the~direct~input~decoder~against~lcm-gen's"
+
+# The merge's reorder buffer (in-order run + heap) against a sort (cmocka,
+# with the sanitizers).
+$(BUILD)/tests/test_smooth_order: tests/c/test_smooth_order.c tools/smooth_merge.c tools/smooth_decode.c \
+    tools/lcmlog.c tools/utime_judge.c $(SMOOTH_HDRS) $(LCMGEN_STAMP)
+	@mkdir -p $(@D)
+	$(CC) $(TEST_CFLAGS) $(SAN_FLAGS) -D_GNU_SOURCE -Itools -I$(LCMGEN_C) -I$(LCM_WHEEL_INC) \
+	    tests/c/test_smooth_order.c tools/smooth_merge.c tools/smooth_decode.c tools/lcmlog.c \
+	    tools/utime_judge.c $(patsubst %,$(LCMGEN_C)/aidnav_%.c,attitude_t depth_t dvl_t heading_t position_fix_t) \
+	    -o $@ -lcmocka -lm
+
+.PHONY: test-smooth-order
+test-smooth-order: $(BUILD)/tests/test_smooth_order
+	@tests/run_suite.sh test-smooth-order $(BUILD)/tests/test_smooth_order
+
+TEST_SUITES += test-smooth-order
+HELP_LINES += "make~test-smooth-order~the~merge's~reorder~buffer~against~a~sort"

@@ -75,6 +75,7 @@ typedef struct {
     uint64_t ks;
 } smooth_key_t;
 #define SMOOTH_SEQ_MAX (1ull << 44)
+#define SMOOTH_RUN_CAP 16384u      /* keys of the in-order run (a power of 2) */
 #define SMOOTH_MAX_LOGS 64
 #define SMOOTH_MAX_CHANNELS 64     /* distinct channel names counted by name */
 

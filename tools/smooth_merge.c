@@ -85,7 +85,8 @@ static void on_bad(void *ctx, const char *path, uint64_t off, uint64_t len, cons
  * Samples stay in slot[] while held; only their 16-byte keys move.  A key
  * not before the newest key of the run (the common case: a log is mostly in
  * time order) is appended to the run, a FIFO that is sorted by
- * construction; any other key goes to a binary min-heap.  The next sample
+ * construction (SMOOTH_RUN_CAP keys, 256 kB: a full run sends the next
+ * keys to the heap); any other key goes to a binary min-heap.  The next sample
  * out is the smaller of the run's head and the heap's top.  The order is
  * total (seq is unique), so the samples leave in exactly the order a single
  * heap of samples gives. */
@@ -102,8 +103,9 @@ static void held_push(smooth_merge_t *m, const smooth_sample_t *s)
     smooth_key_t k = {s->utime, (uint64_t)s->kind << 61 | s->seq << 17 | sl};
     m->heap_n++;
     if (m->run_n == 0 ||
-        !key_before(&k, &m->run[(m->run_head + m->run_n - 1) & (SMOOTH_HEAP_CAP - 1)])) {
-        m->run[(m->run_head + m->run_n++) & (SMOOTH_HEAP_CAP - 1)] = k;
+        (m->run_n < SMOOTH_RUN_CAP &&
+         !key_before(&k, &m->run[(m->run_head + m->run_n - 1) & (SMOOTH_RUN_CAP - 1)]))) {
+        m->run[(m->run_head + m->run_n++) & (SMOOTH_RUN_CAP - 1)] = k;
         return;
     }
     uint32_t i = m->hp_n++;
@@ -130,7 +132,7 @@ static void held_pop(smooth_merge_t *m, smooth_sample_t *out)
     const smooth_key_t *r = m->run_n ? &m->run[m->run_head] : NULL;
     if (r && !(m->hp_n && key_before(&m->heap[0], r))) {
         top = *r;
-        m->run_head = (m->run_head + 1) & (SMOOTH_HEAP_CAP - 1);
+        m->run_head = (m->run_head + 1) & (SMOOTH_RUN_CAP - 1);
         m->run_n--;
     } else {
         top = m->heap[0];
@@ -171,7 +173,7 @@ int smooth_merge_open(smooth_merge_t *m, int nlogs, const char *const *paths,
         return -1;
     }
     m->slot = malloc(sizeof(smooth_sample_t) * SMOOTH_HEAP_CAP);
-    m->run = malloc(sizeof(smooth_key_t) * SMOOTH_HEAP_CAP);
+    m->run = malloc(sizeof(smooth_key_t) * SMOOTH_RUN_CAP);
     m->heap = malloc(sizeof(smooth_key_t) * SMOOTH_HEAP_CAP);
     m->free_slot = malloc(sizeof(uint32_t) * SMOOTH_HEAP_CAP);
     if (!m->slot || !m->run || !m->heap || !m->free_slot) {
