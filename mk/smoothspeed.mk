@@ -1,5 +1,7 @@
 # aidnav-smooth's speed (issue 17; read after mk/smooth.mk, whose variables
-# it uses).
+# it uses).  The shared sources live in tools/ or, after issue 13's move,
+# src/common/: SPEED_COMMON is whichever this checkout has.
+SPEED_COMMON := $(if $(wildcard src/common/lcmlog.c),src/common,tools)
 #
 # The peer of aidnav-smooth in bench-smooth: a plain liblcm read loop with
 # the lcm-gen C decoders (tests/bench/lcm_read_peer.c), built like a user's
@@ -13,10 +15,11 @@ bench-smooth: $(BUILD)/bench/lcm_read_peer
 
 # The direct decoder of the input messages against the lcm-gen decoders
 # (cmocka, with the sanitizers).
-$(BUILD)/tests/test_smooth_decode: tests/c/test_smooth_decode.c tools/smooth_decode.c tools/smooth_decode.h $(LCMGEN_STAMP)
+$(BUILD)/tests/test_smooth_decode: tests/c/test_smooth_decode.c $(SPEED_COMMON)/smooth_decode.c \
+    $(SPEED_COMMON)/smooth_decode.h $(LCMGEN_STAMP)
 	@mkdir -p $(@D)
-	$(CC) $(TEST_CFLAGS) $(SAN_FLAGS) -Itools -I$(LCMGEN_C) -I$(LCM_WHEEL_INC) tests/c/test_smooth_decode.c \
-	    tools/smooth_decode.c $(patsubst %,$(LCMGEN_C)/aidnav_%.c,attitude_t depth_t dvl_t heading_t position_fix_t) \
+	$(CC) $(TEST_CFLAGS) $(SAN_FLAGS) -I$(SPEED_COMMON) -I$(LCMGEN_C) -I$(LCM_WHEEL_INC) tests/c/test_smooth_decode.c \
+	    $(SPEED_COMMON)/smooth_decode.c $(patsubst %,$(LCMGEN_C)/aidnav_%.c,attitude_t depth_t dvl_t heading_t position_fix_t) \
 	    -o $@ -lcmocka
 
 .PHONY: test-smooth-decode
@@ -28,12 +31,11 @@ HELP_LINES += "make~test-smooth-decode~the~direct~input~decoder~against~lcm-gen'
 
 # The merge's reorder buffer (in-order run + heap) against a sort (cmocka,
 # with the sanitizers).
-$(BUILD)/tests/test_smooth_order: tests/c/test_smooth_order.c tools/smooth_merge.c tools/smooth_decode.c \
-    tools/lcmlog.c tools/utime_judge.c $(SMOOTH_HDRS) $(LCMGEN_STAMP)
+SPEED_ORDER_SRCS := $(patsubst %,$(SPEED_COMMON)/%.c,smooth_merge smooth_decode lcmlog utime_judge)
+$(BUILD)/tests/test_smooth_order: tests/c/test_smooth_order.c $(SPEED_ORDER_SRCS) $(SMOOTH_HDRS) $(LCMGEN_STAMP)
 	@mkdir -p $(@D)
-	$(CC) $(TEST_CFLAGS) $(SAN_FLAGS) -D_GNU_SOURCE -Itools -I$(LCMGEN_C) -I$(LCM_WHEEL_INC) \
-	    tests/c/test_smooth_order.c tools/smooth_merge.c tools/smooth_decode.c tools/lcmlog.c \
-	    tools/utime_judge.c $(patsubst %,$(LCMGEN_C)/aidnav_%.c,attitude_t depth_t dvl_t heading_t position_fix_t) \
+	$(CC) $(TEST_CFLAGS) $(SAN_FLAGS) -D_GNU_SOURCE -I$(SPEED_COMMON) -I$(LCMGEN_C) -I$(LCM_WHEEL_INC) \
+	    tests/c/test_smooth_order.c $(SPEED_ORDER_SRCS) $(patsubst %,$(LCMGEN_C)/aidnav_%.c,attitude_t depth_t dvl_t heading_t position_fix_t) \
 	    -o $@ -lcmocka -lm
 
 .PHONY: test-smooth-order
