@@ -22,7 +22,11 @@ in use: replacing an existing file by rename makes ext4 write the old one
 back first, a cost of the benchmark's repetition, not of the tool).  The
 page cache is warm for every program (the log was just read by the previous
 one).  Peak RSS comes from the small maxrss launcher (getrusage of its
-child): memory must not depend on the mission's length.
+child): memory must not depend on the mission's length.  CPU time (user +
+system) is recorded beside the wall time, and its ratio beside the wall
+ratio: on a loaded machine the wall ratio carries the load, the CPU ratio
+much less of it.  --baseline runs another aidnav-smooth (an earlier build)
+in the same rounds: before and after under the same load.
 
 build/bench/smooth.json leads with the ratios of aidnav-smooth's wall time
 to its peers' (ratio_vs_liblcm_read, ratio_vs_cat; per mission, without and
@@ -33,6 +37,7 @@ import json
 import os
 import pathlib
 import re
+import resource
 import statistics
 import subprocess
 import sys
@@ -50,9 +55,15 @@ def clean(work):
 
 
 def timed(args, **kw):
+    """Wall time and CPU time (user + system of the program and its
+    children, which the launcher waits for) of one run."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     p = subprocess.run(args, **kw)
-    return time.perf_counter() - t, p
+    wall = time.perf_counter() - t
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    p.cpu_s = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    return wall, p
 
 
 def run_cat(log, work, maxrss):
@@ -60,7 +71,7 @@ def run_cat(log, work, maxrss):
         wall, p = timed(["cat", str(log)], stdout=null)
     if p.returncode != 0:
         sys.exit(f"bench-smooth: cat {log} failed")
-    return wall, None, None
+    return wall, None, None, p.cpu_s
 
 
 def run_peer(peer, maxrss, log):
@@ -71,7 +82,7 @@ def run_peer(peer, maxrss, log):
         sys.exit(f"bench-smooth: {peer} failed: {p.stderr}")
     events = int(re.search(r"events (\d+)", p.stdout).group(1))
     rss = int(re.search(r"maxrss_kb (\d+)", p.stderr).group(1))
-    return wall, rss, events
+    return wall, rss, events, p.cpu_s
 
 
 def run_smooth(smooth, maxrss, log, work, exports):
@@ -87,7 +98,7 @@ def run_smooth(smooth, maxrss, log, work, exports):
         sys.exit(f"bench-smooth: aidnav-smooth failed: {err}")
     events = int(re.search(r"MB, (\d+) events", err).group(1))
     rss = int(re.search(r"maxrss_kb (\d+)", err).group(1))
-    return wall, rss, events
+    return wall, rss, events, p.cpu_s
 
 
 def mission(sim, work, seconds):
@@ -109,6 +120,8 @@ def main():
     ap.add_argument("--hours", default=",".join(map(str, HOURS)), help="missions, comma-separated")
     ap.add_argument("--maxrss", required=True, help="the build/bench/maxrss launcher")
     ap.add_argument("--peer", required=True, help="the build/bench/lcm_read_peer program")
+    ap.add_argument("--baseline", help="another aidnav-smooth (e.g. an earlier build) run in the same "
+                    "rounds, reported as smooth_baseline and smooth_baseline_csv_sbet")
     a = ap.parse_args()
     b = pathlib.Path(a.bin)
     work = pathlib.Path(a.work)
@@ -120,6 +133,10 @@ def main():
         "smooth": lambda log: run_smooth(b / "aidnav-smooth", a.maxrss, log, work, False),
         "smooth_csv_sbet": lambda log: run_smooth(b / "aidnav-smooth", a.maxrss, log, work, True),
     }
+    if a.baseline:
+        progs["smooth_baseline"] = lambda log: run_smooth(a.baseline, a.maxrss, log, work, False)
+        progs["smooth_baseline_csv_sbet"] = lambda log: run_smooth(a.baseline, a.maxrss, log, work, True)
+    smooths = [n for n in progs if n.startswith("smooth")]
     names = list(progs)
     res = {}
     for h in hours:
@@ -129,7 +146,7 @@ def main():
             order = names[r % len(names):] + names[:r % len(names)]
             for n in order:
                 runs[n].append(progs[n](log))
-        ev = {runs[n][0][2] for n in ("liblcm_read", "smooth", "smooth_csv_sbet")}
+        ev = {runs[n][0][2] for n in ["liblcm_read"] + smooths}
         if len(ev) != 1:
             sys.exit(f"bench-smooth: {log}: the programs read different event counts {sorted(ev)}")
         res[h] = dict(runs=runs, events=ev.pop(), input_bytes=log.stat().st_size)
@@ -137,19 +154,21 @@ def main():
     def best(h, n):
         return min(x[0] for x in res[h]["runs"][n])
 
+    def best_cpu(h, n):
+        return min(x[3] for x in res[h]["runs"][n])
+
     def key(h):
         return f"{h}h"
 
-    ratios_lcm, ratios_cat, rss, walls, rates, met = {}, {}, {}, {}, {}, {}
+    ratios_lcm, ratios_cat, ratios_cpu, rss, walls, rates, met = {}, {}, {}, {}, {}, {}, {}
     for h in hours:
-        ratios_lcm[key(h)] = {n: round(best(h, n) / best(h, "liblcm_read"), 3)
-                              for n in ("smooth", "smooth_csv_sbet")}
-        ratios_cat[key(h)] = {n: round(best(h, n) / best(h, "cat"), 1)
-                              for n in ("smooth", "smooth_csv_sbet")}
-        rss[key(h)] = {n: max(x[1] for x in res[h]["runs"][n])
-                       for n in ("liblcm_read", "smooth", "smooth_csv_sbet")}
+        ratios_lcm[key(h)] = {n: round(best(h, n) / best(h, "liblcm_read"), 3) for n in smooths}
+        ratios_cat[key(h)] = {n: round(best(h, n) / best(h, "cat"), 1) for n in smooths}
+        ratios_cpu[key(h)] = {n: round(best_cpu(h, n) / best_cpu(h, "liblcm_read"), 3) for n in smooths}
+        rss[key(h)] = {n: max(x[1] for x in res[h]["runs"][n]) for n in ["liblcm_read"] + smooths}
         walls[key(h)] = {n: {"best_s": round(best(h, n), 3),
-                             "median_s": round(statistics.median(x[0] for x in res[h]["runs"][n]), 3)}
+                             "median_s": round(statistics.median(x[0] for x in res[h]["runs"][n]), 3),
+                             "best_cpu_s": round(best_cpu(h, n), 3)}
                          for n in names}
         rates[key(h)] = {n: {"input_messages_per_s": round(res[h]["events"] / best(h, n)),
                              "input_mb_per_s": round(res[h]["input_bytes"] / best(h, n) / 1e6, 1)}
@@ -161,6 +180,7 @@ def main():
     out = {
         "ratio_vs_liblcm_read": ratios_lcm,
         "ratio_vs_cat": ratios_cat,
+        "cpu_ratio_vs_liblcm_read": ratios_cpu,
         "target_ratio_vs_liblcm_read": {"missions": [key(h) for h in TARGETS["hours"]],
                                         **TARGETS["ratio_vs_liblcm_read"]},
         "target_met": met,
@@ -172,7 +192,9 @@ def main():
                      for h in hours},
         "runs": a.runs,
         "method": "interleaved rounds (order rotated), best-of-N wall time; page cache warm; "
-                  "outputs removed before each aidnav-smooth run",
+                  "outputs removed before each aidnav-smooth run; cpu_ratio: best-of-N user + system "
+                  "time, the same ratio less the machine's load",
+        "load_average_at_end": os.getloadavg(),
         "programs": {"cat": "cat LOG > /dev/null",
                      "liblcm_read": "tests/bench/lcm_read_peer.c: lcm_eventlog_read_next_event + "
                                     "lcm-gen C decoders of the 5 input channels",
@@ -180,17 +202,19 @@ def main():
                      "smooth_csv_sbet": "the same + --csv + --sbet (smrmsg, sidecar, export log)"},
     }
     pathlib.Path(a.out).write_text(json.dumps(out, indent=1) + "\n")
-    print(f"{'mission':>8} {'messages':>10} {'program':>16} {'best s':>8} {'median s':>9} {'M msg/s':>8}"
-          f" {'vs liblcm':>10} {'vs cat':>7} {'peak RSS MB':>12}")
+    print(f"{'mission':>8} {'messages':>10} {'program':>24} {'best s':>8} {'median s':>9} {'cpu s':>7}"
+          f" {'M msg/s':>8} {'vs liblcm':>10} {'cpu vs':>7} {'vs cat':>7} {'peak RSS MB':>12}")
     for h in hours:
         for n in names:
             rl = ratios_lcm[key(h)].get(n)
+            ru = ratios_cpu[key(h)].get(n)
             rc = ratios_cat[key(h)].get(n)
             r_ = rss[key(h)].get(n)
-            print(f"{h:>6} h {res[h]['events']:>10} {n:>16} {walls[key(h)][n]['best_s']:>8.3f}"
-                  f" {walls[key(h)][n]['median_s']:>9.3f}"
+            print(f"{h:>6} h {res[h]['events']:>10} {n:>24} {walls[key(h)][n]['best_s']:>8.3f}"
+                  f" {walls[key(h)][n]['median_s']:>9.3f} {walls[key(h)][n]['best_cpu_s']:>7.3f}"
                   f" {rates[key(h)][n]['input_messages_per_s'] / 1e6:>8.2f}"
-                  f" {'' if rl is None else f'{rl:.3f}':>10} {'' if rc is None else f'{rc:.1f}':>7}"
+                  f" {'' if rl is None else f'{rl:.3f}':>10} {'' if ru is None else f'{ru:.3f}':>7}"
+                  f" {'' if rc is None else f'{rc:.1f}':>7}"
                   f" {'' if r_ is None else f'{r_ / 1024:.1f}':>12}")
     print(f"bench-smooth: target ratio_vs_liblcm_read <= {TARGETS['ratio_vs_liblcm_read']['smooth']}"
           f" (no exports), <= {TARGETS['ratio_vs_liblcm_read']['smooth_csv_sbet']} (CSV + SBET) for "
