@@ -296,7 +296,12 @@ static int write_nav(run_t *r, const char *channel, int idx, const aidnav_nav_t 
         put_be(buf + 24, (uint64_t)n, 4);
         memcpy(buf + LCMLOG_HEADER, channel, cl);
     }
+#if defined(__GLIBC__)
+    /* (one thread writes the output log: no stdio lock per event) */
+    if (n < 0 || fwrite_unlocked(buf, LCMLOG_HEADER + cl + (size_t)n, 1, r->log->f) != 1) {
+#else
     if (n < 0 || fwrite(buf, LCMLOG_HEADER + cl + (size_t)n, 1, r->log->f) != 1) {
+#endif
         snprintf(r->err, sizeof r->err, "%s: write error: %s", r->out_tmp, strerror(errno));
         return -1;
     }

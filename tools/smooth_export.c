@@ -50,6 +50,14 @@
 #include <time.h>
 #include <unistd.h>
 
+/* The streamed files are this process's own (one thread writes them):
+ * glibc's unlocked stdio skips a lock per record. */
+#if defined(__GLIBC__)
+#define FWRITE fwrite_unlocked
+#else
+#define FWRITE fwrite
+#endif
+
 #define RAD2DEG (180.0 / M_PI)
 #define RAD2ARCMIN (60.0 * 180.0 / M_PI)
 #define GPS_EPOCH_UNIX 315964800LL      /* 1980-01-06T00:00:00Z */
@@ -141,7 +149,7 @@ static void put_le(FILE *f, const double *v, int n)
 {
     /* little-endian float64 regardless of the host */
 #if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
-    fwrite(v, 8, (size_t)n, f);
+    FWRITE(v, 8, (size_t)n, f);
 #else
     uint8_t b[17 * 8];
     for (int i = 0; i < n; i++) {
@@ -149,7 +157,7 @@ static void put_le(FILE *f, const double *v, int n)
         memcpy(&u, &v[i], 8);
         for (int j = 0; j < 8; j++) b[i * 8 + j] = (uint8_t)(u >> (8 * j));
     }
-    fwrite(b, 8, (size_t)n, f);
+    FWRITE(b, 8, (size_t)n, f);
 #endif
 }
 
@@ -222,7 +230,7 @@ int smooth_export_epoch(smooth_export_t *x, const smooth_epoch_t *e)
             p = put_fixed(p, v[i], dec[i]);
         }
         p += sprintf(p, ",%" PRIu32 "\n", e->flags);
-        fwrite(line, 1, (size_t)(p - line), x->fcsv);
+        FWRITE(line, 1, (size_t)(p - line), x->fcsv);
     }
     if (x->fsbet) {
         /* GPS time: integer microseconds first, then seconds of the start week */
