@@ -1,7 +1,7 @@
 # aidnav-smooth's speed (issue 17; read after mk/smooth.mk, whose variables
-# it uses).  The shared sources live in tools/ or, after issue 13's move,
-# src/common/: SPEED_COMMON is whichever this checkout has.
-SPEED_COMMON := $(if $(wildcard src/common/lcmlog.c),src/common,tools)
+# it uses).
+# The shared sources are in src/common/.
+SPEED_COMMON := src/common
 #
 # The peer of aidnav-smooth in bench-smooth: a plain liblcm read loop with
 # the lcm-gen C decoders (tests/bench/lcm_read_peer.c), built like a user's

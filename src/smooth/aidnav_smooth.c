@@ -21,7 +21,7 @@
  * Outputs are written as NAME.partial and renamed on success; on failure
  * they and the temporary files are removed.
  */
-#include "smooth.h"
+#include "smooth_export.h"
 
 #include <errno.h>
 #include <getopt.h>

@@ -41,7 +41,7 @@
  *           until the close writes the Feature.
  * Layouts, units, axes and the consumers checked: docs/EXPORTS.md.
  */
-#include "smooth.h"
+#include "smooth_export.h"
 
 #include <errno.h>
 #include <inttypes.h>
