@@ -104,7 +104,7 @@ def main(argv=None):
                                    cli.EXIT_USAGE)
     try:
         os.makedirs(out_root, exist_ok=True)
-        lock = open(os.path.join(out_root, ".batch.lock"), "w")
+        lock = os.open(os.path.join(out_root, ".batch.lock"), os.O_RDWR | os.O_CREAT, 0o644)
     except OSError as e:
         raise cli.CliError(f"{args.out}: cannot create: {e.strerror}") from None
     try:
@@ -133,8 +133,17 @@ def main(argv=None):
             except OSError as e:
                 bad[m.name] = f"{e.filename or m.source}: cannot read: {e.strerror}"
 
+    try:
+        return _run_batch(args, found, plans, bad, entries, manifest_path, staging, out_root, t_start)
+    except dask_run.ClusterError as e:
+        raise cli.CliError(str(e)) from None
+    finally:
+        os.close(lock)
+
+
+def _run_batch(args, found, plans, bad, entries, manifest_path, staging, out_root, t_start):
     code = cli.EXIT_OK
-    failed, faults, done_now, skipped = [], [], 0, 0
+    failed, faults, done_now, skipped, todo = [], [], 0, 0, []
     interrupted = False
     with dask_run.open_client(args, prog=PROG, quiet=args.quiet) as client:
         try:
@@ -147,7 +156,6 @@ def main(argv=None):
                              "status": "failed", "reason": reason, "inputs": None, "finished_utc": _utc()}
             failed.append(name)
             print(f"{PROG}: {name}: {reason}", file=sys.stderr)
-        todo = []
         for m in found:
             if m.name not in plans:
                 continue

@@ -117,8 +117,10 @@ def open_client(args=None, *, scheduler=None, workers=None, dashboard=DEFAULT_DA
     cluster = None
     try:
         if address:
+            import dask
+            connect = dask.config.get("distributed.comm.timeouts.connect", "30s")
             try:
-                client = Client(address, timeout=f"{wait_s}s")
+                client = Client(address, timeout=connect)
             except (OSError, TimeoutError) as e:
                 raise ClusterError(f"{address}: cannot reach the scheduler: {e}") from None
             if workers:
@@ -142,7 +144,7 @@ def open_client(args=None, *, scheduler=None, workers=None, dashboard=DEFAULT_DA
             what = (f"scheduler {address}" if address else
                     f"LocalCluster of {len(client.scheduler_info()['workers'])} workers on {LOOPBACK}")
             print(f"{prog}: {what}", file=sys.stderr)
-            link = dashboard_link(client) if (address or dashboard) else None
+            link = dashboard_link(client)
             if link:
                 print(f"{prog}: dashboard {link}", file=sys.stderr)
         try:
@@ -154,12 +156,17 @@ def open_client(args=None, *, scheduler=None, workers=None, dashboard=DEFAULT_DA
             cluster.close()
 
 
+def _scheduler_has_dashboard(dask_scheduler=None):
+    # the scheduler's HTTP server is up in any case (health, metrics); the
+    # dashboard's pages only when distributed connected bokeh's to it
+    return "distributed.dashboard.scheduler" in sys.modules and \
+        "dashboard" in getattr(dask_scheduler, "services", {})
+
+
 def dashboard_link(client):
     """The dashboard's address when one is up, else None."""
     try:
-        info = client.scheduler_info()
-        port = info.get("services", {}).get("dashboard")
-        if not port:
+        if not client.run_on_scheduler(_scheduler_has_dashboard):
             return None
         return client.dashboard_link
     except Exception:       # noqa: BLE001 (an old or odd scheduler: no link, not an error)

@@ -69,7 +69,11 @@ def tool_identity(report=False):
 
 def _last_line(text):
     lines = [ln.strip() for ln in (text or "").splitlines() if ln.strip()]
-    return lines[-1] if lines else "(no message)"
+    last = lines[-1] if lines else "(no message)"
+    for prog in ("aidnav-smooth: ", "aidnav-report: "):
+        if last.startswith(prog):
+            last = last[len(prog):]
+    return last
 
 
 def _run(cmd):

@@ -37,7 +37,7 @@ program is a usage error.
 from __future__ import annotations
 
 import argparse
-import concurrent.futures as cf
+import functools
 import json
 import math
 import os
@@ -51,6 +51,7 @@ import time
 import numpy as np
 from scipy import stats
 
+from aidnav.batch import dask_run
 from aidnav.cli import tool_path
 from aidnav.report import navlog as nl
 
@@ -123,11 +124,14 @@ def build_parser():
                    "both; default auto: both if the oracle program exists, else c (and the table says so)")
     p.add_argument("--oracle-smooth", default=str(ORACLE_DEFAULT), metavar="PROGRAM",
                    help=f"smoother program on the oracle core (default {ORACLE_DEFAULT})")
-    p.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1, metavar="J",
-                   help="runs in parallel (default: the number of CPUs)")
+    p.add_argument("--jobs", type=positive_int, dest="workers", metavar="J",
+                   help="the same as --workers (runs in parallel on a LocalCluster)")
     p.add_argument("--out", metavar="DIR", help="output directory (default aidnav-montecarlo/NAME here)")
     p.add_argument("--keep", action="store_true", help="keep the simulated and smoothed logs in DIR/runs")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    # the seeds are Dask tasks: a LocalCluster of one worker per core, or --scheduler's cluster
+    dask_run.add_arguments(p, workers_help="LocalCluster: N worker processes (default: one per core); "
+                           "--scheduler: wait until the cluster has N workers")
     return p
 
 
@@ -430,7 +434,10 @@ def main(argv=None) -> int:
     out = pathlib.Path(args.out or pathlib.Path("aidnav-montecarlo") / args.scenario)
     try:
         out.mkdir(parents=True, exist_ok=True)
-        work = str(out / "runs") if args.keep else tempfile.mkdtemp(prefix="aidnav-mc-")
+        # workers of another cluster see the output directory (shared), not this host's /tmp
+        remote = dask_run.scheduler_address(args.scheduler) is not None
+        work = (str(out / "runs") if args.keep else
+                tempfile.mkdtemp(prefix=".aidnav-mc-", dir=out if remote else None))
         os.makedirs(work, exist_ok=True)
     except OSError as e:
         print(f"aidnav-montecarlo: {out}: cannot create: {e.strerror}", file=sys.stderr)
@@ -439,22 +446,23 @@ def main(argv=None) -> int:
     t_start = time.monotonic()
     results = {}
     try:
-        with cf.ThreadPoolExecutor(max_workers=args.jobs) as ex:
-            futs = [ex.submit(one_run, s, args, cores, work) for s in seeds]
-            for k, f in enumerate(cf.as_completed(futs)):
-                seed, r = f.result()
+        with dask_run.open_client(args, prog="aidnav-montecarlo", quiet=not show) as client:
+            items = dask_run.run_items(client, functools.partial(one_run, args=args, cores=cores, work=work),
+                                       seeds, prog="aidnav-montecarlo", names=[f"seed{s}" for s in seeds],
+                                       progress=show, key_prefix="montecarlo", on_failure=lambda d: None)
+            for d in items:
+                if not d.ok:
+                    items.close()          # cancels the seeds not yet run
+                    print(f"aidnav-montecarlo: {d.error}", file=sys.stderr)
+                    return 1
+                seed, r = d.value
                 results[seed] = r
-                if show:
-                    sys.stderr.write(f"\raidnav-montecarlo: {k + 1}/{len(seeds)} runs, "
-                                     f"{time.monotonic() - t_start:.0f} s   ")
-    except RunError as e:
-        print(f"\naidnav-montecarlo: {e}" if show else f"aidnav-montecarlo: {e}", file=sys.stderr)
+    except dask_run.ClusterError as e:
+        print(f"aidnav-montecarlo: {e}", file=sys.stderr)
         return 1
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
-    if show:
-        sys.stderr.write("\n")
     n = len(seeds)
     core_stats, core_series = {}, {}
     try:
