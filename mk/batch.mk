@@ -16,12 +16,15 @@ HELP_LINES += "make~test-batch~~~~~~aidnav-batch~on~a~2-worker~LocalCluster~and~
 
 # Monte Carlo seeds of `paper` on 1 and 2 local workers, and the same runs
 # by hand (aidnav-sim + aidnav-smooth): speed-up and overhead per task.
+# (BENCH_BATCH_DURATION=S: shorter missions than paper's 1600 s)
 BENCH_BATCH_SEEDS ?= 100
+BENCH_BATCH_DURATION ?=
 BENCHES += bench-batch
 .PHONY: bench-batch
 bench-batch: $(LCMGEN_STAMP) $(BATCH_BINS)
 	@mkdir -p $(BUILD)/bench
 	PYTHONPATH="$(PYTHONPATH_TOOLS)" AIDNAV_BIN="$(CURDIR)/$(BUILD)/bin" \
-	    $(PY) tests/python/bench_batch.py --seeds $(BENCH_BATCH_SEEDS) --bin $(CURDIR)/$(BUILD)/bin \
+	    $(PY) tests/python/bench_batch.py --seeds $(BENCH_BATCH_SEEDS) \
+	    $(if $(BENCH_BATCH_DURATION),--duration $(BENCH_BATCH_DURATION)) --bin $(CURDIR)/$(BUILD)/bin \
 	    --out $(BUILD)/bench/batch.json
 HELP_LINES += "make~bench-batch~~~~~Monte~Carlo~seeds~on~1~and~2~Dask~workers~vs~the~tools~by~hand~(build/bench/batch.json)"

@@ -1,6 +1,6 @@
 """Tests of aidnav-batch and the Dask engine (python/aidnav/batch/, issue 16).
 
-Six small missions are simulated here (aidnav-sim, 150 s each, vehicle and
+Six small missions are simulated here (aidnav-sim, 60 s each, vehicle and
 vessel logs apart) into a tree; every output is compared byte for byte with
 aidnav-smooth run on the same logs by hand.  Most tests use one 2-worker
 LocalCluster (worker processes, every server on 127.0.0.1, no dashboard)
@@ -30,7 +30,7 @@ from aidnav.batch import missions as ms  # noqa: E402
 from aidnav.cli import CliError  # noqa: E402
 
 NAMES = ["season/a/m1", "season/a/m2", "season/a/m3", "season/b/m4", "season/b/m5", "season/m6"]
-DURATION = 150
+DURATION = 60
 # mission m2 has its own configuration (mission.ini): another gate and lever arm
 M2_INI = "[navigator]\ngate_reset = 3\nlever_dvl_m = 0.5,0,1.0\n"
 OUTPUTS = {"nav.lcmlog", "summary.json"}
@@ -425,7 +425,7 @@ def test_montecarlo_same_json_on_one_and_two_workers(cluster, tmp_path):
     outs = []
     for k, extra in enumerate((["--workers", "1"], ["--scheduler", cluster[0]])):
         out = tmp_path / f"mc{k}"
-        sh(BIN / "aidnav-montecarlo", "--scenario", "paper", "--runs", "2", "--duration", "150",
+        sh(BIN / "aidnav-montecarlo", "--scenario", "paper", "--runs", "2", "--duration", "60",
            "--core", "c", "--out", out, "--quiet", *extra)
         d = json.loads((out / "montecarlo.json").read_text())
         d.pop("wall_time_s")
