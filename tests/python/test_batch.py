@@ -148,6 +148,8 @@ def test_discover_tree_names_and_overrides(tree):
     # two inputs: each name starts with its input's folder name
     two = ms.discover([str(tree / "a"), str(tree / "b")])
     assert [m.name for m in two] == ["a/m1", "a/m2", "a/m3", "b/m4", "b/m5"]
+    # an output tree inside the input tree is not looked into
+    assert [m.name for m in ms.discover([str(tree / "a")], exclude=str(tree / "a/m3"))] == ["m1", "m2"]
 
 
 def test_list_file_and_its_errors(tmp_path):

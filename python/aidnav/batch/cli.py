@@ -89,7 +89,7 @@ def main(argv=None):
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
     t_start = time.monotonic()
     out_root = os.path.abspath(args.out)
-    found = ms.discover(args.inputs)
+    found = ms.discover(args.inputs, exclude=out_root)
     base_text = ""
     if args.config:
         try:

@@ -52,6 +52,7 @@ import dataclasses
 import os
 import sys
 import time
+import warnings
 
 LOOPBACK = "127.0.0.1"
 DEFAULT_DASHBOARD = LOOPBACK + ":8787"
@@ -134,9 +135,12 @@ def open_client(args=None, *, scheduler=None, workers=None, dashboard=DEFAULT_DA
         else:
             n = workers or os.cpu_count() or 1
             try:
-                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                       host=LOOPBACK, dashboard_address=dashboard,
-                                       silence_logs=logging.CRITICAL)
+                with warnings.catch_warnings():
+                    # "Port 8787 is already in use ... on port N instead": the link printed says where
+                    warnings.filterwarnings("ignore", message=r"Port \d+ is already in use")
+                    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                           host=LOOPBACK, dashboard_address=dashboard,
+                                           silence_logs=logging.CRITICAL)
             except OSError as e:
                 raise ClusterError(f"cannot start a LocalCluster of {n} workers: {e}") from None
             client = Client(cluster)

@@ -75,10 +75,11 @@ def read_overrides(path):
     return out
 
 
-def _missions_of_tree(root, prefix):
+def _missions_of_tree(root, prefix, exclude=None):
     found = []
     for d, dirs, files in os.walk(root, followlinks=False):
-        dirs.sort()
+        # the output tree inside an input tree: its nav.lcmlog files are no missions
+        dirs[:] = sorted(x for x in dirs if not exclude or os.path.abspath(os.path.join(d, x)) != exclude)
         logs = sorted(f for f in files if f.endswith(LOG_SUFFIX))
         if not logs:
             continue
@@ -125,14 +126,15 @@ def _missions_of_list(path):
     return found
 
 
-def discover(inputs):
-    """Every mission of the INPUTs (directories or list files), names unique."""
+def discover(inputs, exclude=None):
+    """Every mission of the INPUTs (directories or list files), names unique;
+    exclude: a folder (absolute) not to look into (the output tree)."""
     missions = []
     several = len(inputs) > 1
     for inp in inputs:
         if os.path.isdir(inp):
             prefix = os.path.basename(os.path.normpath(os.path.abspath(inp))) if several else ""
-            ms = _missions_of_tree(inp, prefix)
+            ms = _missions_of_tree(inp, prefix, exclude)
             if not ms:
                 raise CliError(f"{inp}: no folder with *{LOG_SUFFIX} files in the tree")
             missions += ms

@@ -36,9 +36,13 @@ STATUS_OF_SMOOTH_EXIT = {0: "ok", 3: "faults", 4: "untrusted"}
 # figures of merit copied from aidnav-smooth's --summary-json
 SMOOTH_FIGURES = ("exit_status", "faults", "events", "corrupt_spans", "fixes_used", "fixes_rejected",
                   "gate_recoveries", "fixes_corrected", "gaps_total", "nolock_time_s", "depth_held_epochs")
-# ... and from aidnav-report's summary.json (those it has)
-REPORT_FIGURES = ("rms_north_m", "rms_east_m", "rms_heading_deg", "within_1sigma_north",
-                  "within_1sigma_east", "within_1sigma_heading", "compass_rms_deg", "fixes_rejected")
+# ... and from aidnav-report's summary.json (those it has: the RMS against
+# the truth only for simulated missions); per solution, and top-level
+REPORT_SOLUTION_FIGURES = ("rms_north_m", "rms_east_m", "rms_heading_deg", "within_1sigma_north",
+                           "within_1sigma_east", "within_1sigma_heading", "mean_sigma_north_m",
+                           "mean_sigma_east_m", "mean_sigma_heading_deg")
+REPORT_FIGURES = ("compass_rms_deg", "fix_rms_north_m", "fix_rms_east_m",
+                  "heading_improvement_smoothed_vs_compass")
 
 
 def _sha256(path):
@@ -121,7 +125,11 @@ def process_mission(spec):
             try:
                 with open(os.path.join(rdir, "summary.json"), encoding="utf-8") as f:
                     rs = json.load(f)
-                fig["report"] = {k: rs[k] for k in REPORT_FIGURES if k in rs}
+                rep = {k: rs[k] for k in REPORT_FIGURES if k in rs}
+                for sol in ("filtered", "smoothed"):
+                    if isinstance(rs.get(sol), dict):
+                        rep[sol] = {k: rs[sol][k] for k in REPORT_SOLUTION_FIGURES if k in rs[sol]}
+                fig["report"] = rep
             except (OSError, ValueError):
                 pass
         res["figures"] = fig
