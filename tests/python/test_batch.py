@@ -319,9 +319,10 @@ def busy_workers(pid):
 def test_worker_killed_mid_batch_tasks_retried_outputs_identical(tree, reference, tmp_path):
     out = tmp_path / "out"
     env = dict(os.environ, AIDNAV_BIN=str(slow_bin(tmp_path, 2)))
+    # the embedded LocalCluster, with its dashboard on a free loopback port
     proc = subprocess.Popen([str(BIN / "aidnav-batch"), str(tree), "--out", str(out), "--workers", "2",
-                             "--no-dashboard"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                             "--dashboard", "127.0.0.1:0"], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
     killed = None
     t0 = time.monotonic()
     while killed is None and time.monotonic() - t0 < 120 and proc.poll() is None:
@@ -333,6 +334,8 @@ def test_worker_killed_mid_batch_tasks_retried_outputs_identical(tree, reference
     _, err = proc.communicate(timeout=300)
     assert killed is not None, "no busy worker seen"
     assert proc.returncode in (0, 3), err
+    assert "LocalCluster of 2 workers on 127.0.0.1" in err
+    assert "dashboard http://127.0.0.1:" in err and "/status" in err
     man = manifest(out)["missions"]
     assert all(man[r]["status"] in ("ok", "faults") for r in RELS)
     assert all(not man[r]["worker"].endswith(f":{killed}") for r in RELS)

@@ -141,6 +141,12 @@ def main(argv=None):
         os.close(lock)
 
 
+def say(line):
+    """A line on stderr that does not run into the progress bar on a terminal."""
+    sys.stderr.write(("\r\033[K" if sys.stderr.isatty() else "") + line + "\n")
+    sys.stderr.flush()
+
+
 def _run_batch(args, found, plans, bad, entries, manifest_path, staging, out_root, t_start):
     code = cli.EXIT_OK
     failed, faults, done_now, skipped, todo = [], [], 0, 0, []
@@ -152,10 +158,11 @@ def _run_batch(args, found, plans, bad, entries, manifest_path, staging, out_roo
             raise cli.CliError(str(e)) from None
         extra = lambda: {"updated_utc": _utc(), "tool": tool}      # noqa: E731
         for name, reason in sorted(bad.items()):
-            entries[name] = {**{k: v for k, v in (entries.get(name) or {}).items() if k == "outputs"},
-                             "status": "failed", "reason": reason, "inputs": None, "finished_utc": _utc()}
+            _remove_stale(out_root, entries.get(name), [])
+            entries[name] = {"status": "failed", "reason": reason, "inputs": None, "outputs": [],
+                             "finished_utc": _utc()}
             failed.append(name)
-            print(f"{PROG}: {name}: {reason}", file=sys.stderr)
+            say(f"{PROG}: {name}: {reason}")
         for m in found:
             if m.name not in plans:
                 continue
@@ -193,11 +200,11 @@ def _run_batch(args, found, plans, bad, entries, manifest_path, staging, out_roo
                 done_now += 1
                 if r["status"] in ("failed", "untrusted"):
                     failed.append(name)
-                    print(f"{PROG}: {name}: {r['status']}: {r['reason']}", file=sys.stderr)
+                    say(f"{PROG}: {name}: {r['status']}: {r['reason']}")
                 elif r["status"] == "faults":
                     faults.append(name)
                     if not args.quiet:
-                        print(f"{PROG}: {name}: written with faults: {r['reason']}", file=sys.stderr)
+                        say(f"{PROG}: {name}: written with faults: {r['reason']}")
         except KeyboardInterrupt:
             interrupted = True
     shutil.rmtree(staging, ignore_errors=True)

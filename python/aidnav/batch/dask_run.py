@@ -14,6 +14,12 @@ The API, for a tool that has N independent items:
                                        names=[...], progress=True):
             done.index, done.item, done.ok, done.value, done.error   # in completion order
 
+An optimiser that evaluates the same items again and again (aidnav-identify
+mission: one likelihood per mission and parameter vector) opens the client
+once and calls map_ordered(client, fn, items, progress=False) per
+evaluation, fn a functools.partial of a module-level function with the
+parameters bound (the workers and their imports stay up between calls).
+
 `fn(item)` runs on a worker: a module-level function (pickled by
 reference, so its module must be importable there: the aidnav package on
 every worker) whose arguments and result are small (paths, numbers, arrays
