@@ -426,13 +426,34 @@ def test_unreachable_scheduler_is_one_line(tree, tmp_path):
 
 # ---- aidnav-montecarlo on the same engine ----
 
-def test_montecarlo_same_json_on_one_and_two_workers(cluster, tmp_path):
-    outs = []
-    for k, extra in enumerate((["--workers", "1"], ["--scheduler", cluster[0]])):
-        out = tmp_path / f"mc{k}"
-        sh(BIN / "aidnav-montecarlo", "--scenario", "paper", "--runs", "2", "--duration", "60",
-           "--core", "c", "--out", out, "--quiet", *extra)
-        d = json.loads((out / "montecarlo.json").read_text())
-        d.pop("wall_time_s")
-        outs.append(d)
-    assert outs[0] == outs[1]
+def test_montecarlo_seeds_on_the_cluster_equal_the_serial_run(cluster, tmp_path):
+    """aidnav-montecarlo's seeds as Dask tasks: each seed's arrays equal the
+    same work item run here, one after the other, and the CLI's statistics
+    equal those of the serial results (so the same whatever the workers)."""
+    import functools
+    import types
+    import numpy as np
+    from aidnav.batch import dask_run
+    from aidnav.report import montecarlo as mc
+    seeds = [1, 2]
+    args = types.SimpleNamespace(scenario="paper", duration=60.0, sim_arg=[], config=None, keep=False)
+    work = tmp_path / "work"
+    work.mkdir()
+    fn = functools.partial(mc.one_run, args=args, cores={"c": BIN / "aidnav-smooth"}, work=str(work))
+    serial = [fn(s) for s in seeds]
+    done = dask_run.map_ordered(cluster[1], fn, seeds, progress=False)
+    assert all(d.ok for d in done), [d.error for d in done]
+    for (s1, a), d in zip(serial, done):
+        s2, b = d.value
+        assert s1 == s2
+        for sol in mc.SOLUTIONS:
+            for k in a["c"][sol]:
+                assert np.array_equal(a["c"][sol][k], b["c"][sol][k], equal_nan=True), (s1, sol, k)
+    out = tmp_path / "mc"
+    sh(BIN / "aidnav-montecarlo", "--scenario", "paper", "--runs", "2", "--duration", "60", "--core", "c",
+       "--out", out, "--quiet", "--scheduler", cluster[0])
+    got = json.loads((out / "montecarlo.json").read_text())
+    want, _ = mc.aggregate([r["c"] for _, r in serial], len(seeds))
+    assert got["stats"]["c"] == json.loads(json.dumps(want))
+    # nothing left of the runs' temporary folder, which is inside --out with --scheduler
+    assert not [p for p in out.iterdir() if p.name.startswith(".aidnav-mc-")]
