@@ -41,7 +41,7 @@ HELP_LINES += "make~check-nomalloc~~fail~if~build/libaidnav.a~references~malloc/
 HELP_LINES += "make~cross~~~~~~~~~~~Cortex-M7~build~of~the~core:~text/data/bss,~worst~stack~frame"
 
 # C unit tests of the core, plain and under ASan + UBSan.
-CORE_TESTS := test_lkf test_nav
+CORE_TESTS := test_lkf test_nav test_carry
 $(BUILD)/tests/%: tests/%.c tests/testmission.h $(BUILD)/libaidnav.a
 	@mkdir -p $(@D)
 	$(CC) $(TEST_CFLAGS) -Itests $< $(BUILD)/libaidnav.a -lcmocka -lm -o $@
