@@ -438,9 +438,22 @@ static void step_commit(aidnav_t *nav, int64_t t)
         const double t0 = (nav->p_dr[0] - nav->p_dr_step[0]) * scale + nav->carry[0];
         const double t1 = (nav->p_dr[1] - nav->p_dr_step[1]) * scale + nav->carry[1];
         const double t2 = (nav->psi_g - nav->psi_g_step) + nav->carry[2];
-        du[0] = (float)t0;
-        du[1] = (float)t1;
-        du[2] = (float)t2;
+        /* The rounded values pass through a volatile object.  GCC 12.2's SLP
+         * vectorizer (x86-64, -O2 and -O3) pairs the north/east lines, and
+         * its folding then takes (vector double)(vector float)t for t: the
+         * residue became t - t = 0 (`subpd %xmm0,%xmm0`), so the host lost
+         * the carry that the M7 computed (issue 14).  A value read from a
+         * volatile is one no compiler may assume, so the residue is computed
+         * as written whatever the compiler and its flags; three float stores
+         * and loads per step.  tests/test_carry.c checks it on every build
+         * variant of the core. */
+        volatile float r[3];
+        r[0] = (float)t0;
+        r[1] = (float)t1;
+        r[2] = (float)t2;
+        du[0] = r[0];
+        du[1] = r[1];
+        du[2] = r[2];
         nav->carry[0] = t0 - (double)du[0];
         nav->carry[1] = t1 - (double)du[1];
         nav->carry[2] = t2 - (double)du[2];

@@ -278,12 +278,17 @@ Status Oracle::open_step(int64_t t, uint32_t flag) {
     Vec2 dp = (p_dr_ - p_dr_step_) * scale;
     double dpsi = psi_g_ - psi_g_step_;
     if (opt_.float_increments) {
-        /* float32 with the rounding residue carried to the next step */
+        /* float32 with the rounding residue carried to the next step.  The
+         * floats pass through a volatile, as in lib/aidnav.c step_commit:
+         * GCC 12.2's SLP vectorizer folds the paired round trip
+         * (double)(float)t back to t, and the carry was 0 (issue 14). */
         const Vec2 t2 = dp + carry_p_;
         const double t3 = dpsi + carry_psi_;
-        dp(0) = static_cast<double>(static_cast<float>(t2(0)));
-        dp(1) = static_cast<double>(static_cast<float>(t2(1)));
-        dpsi = static_cast<double>(static_cast<float>(t3));
+        volatile float r[3] = {static_cast<float>(t2(0)), static_cast<float>(t2(1)),
+                               static_cast<float>(t3)};
+        dp(0) = static_cast<double>(r[0]);
+        dp(1) = static_cast<double>(r[1]);
+        dpsi = static_cast<double>(r[2]);
         carry_p_ = t2 - dp;
         carry_psi_ = t3 - dpsi;
     }
