@@ -29,7 +29,14 @@ CORE_ARCH ?= $(shell grep -qw avx2 /proc/cpuinfo 2>/dev/null && grep -qw fma /pr
 # Debug information names sources relative to the checkout (no path into the
 # checkout in what make install installs: tests/python/test_install.py).
 PREFIX_MAP := -ffile-prefix-map=$(CURDIR)=.
-CORE_CFLAGS ?= -O3 $(CORE_ARCH) -ffp-contract=fast -fno-tree-loop-vectorize -g $(PREFIX_MAP) $(CORE_WARN)
+# FP contract (docs/MODEL.md): fast lets GCC fuse a*b+c into an FMA where the
+# target has one (x86-64-v3 here); `make CORE_FP=off` keeps every product
+# rounded, as the Cortex-M7 build does (mk/fpcontract.mk).  GCC's SLP
+# vectorizer stays on: its one wrong-code case in the core (12.2 folds a
+# vector float round trip away) is guarded in lib/aidnav.c step_commit and
+# tested on every variant by tests/test_carry.c (issue 14).
+CORE_FP ?= fast
+CORE_CFLAGS ?= -O3 $(CORE_ARCH) -ffp-contract=$(CORE_FP) -fno-tree-loop-vectorize -g $(PREFIX_MAP) $(CORE_WARN)
 # Tests, tools and generated code: warnings on, not -pedantic.
 TEST_CFLAGS ?= -std=c11 -O1 -g -Wall -Wextra -Ilib
 TOOL_CFLAGS ?= -std=c11 -O2 -g $(PREFIX_MAP) -Wall -Wextra -Ilib
