@@ -10,6 +10,7 @@
  * leave the navigator byte-identical.
  */
 #include "aidnav.h"
+#include "aidnav_trig.h"
 
 #include <math.h>
 #include <string.h>
@@ -62,9 +63,10 @@ static double wrap_2pi(double a)
 /* WGS-84 meridian (M) and prime-vertical (N) radii of curvature. */
 static void radii(double lat, double *RM, double *RN)
 {
-    const double s = sin(lat);
-    const double w = 1.0 - WGS84_E2 * s * s;
-    const double sw = sqrt(w);
+    double s, w, sw;
+    aidnav_sincos(lat, &s, NULL);
+    w = 1.0 - WGS84_E2 * s * s;
+    sw = sqrt(w);
     *RN = WGS84_A / sw;
     *RM = WGS84_A * (1.0 - WGS84_E2) / (w * sw);
 }
@@ -72,8 +74,10 @@ static void radii(double lat, double *RM, double *RN)
 /* R_nb = Rz(psi) Ry(theta) Rx(phi) (ZYX Euler, §2). */
 static void rot_nb(double phi, double theta, double psi, double R[3][3])
 {
-    const double cf = cos(phi), sf = sin(phi), ct = cos(theta), st = sin(theta);
-    const double cp = cos(psi), sp = sin(psi);
+    double cf, sf, ct, st, cp, sp;
+    aidnav_sincos(phi, &sf, &cf);
+    aidnav_sincos(theta, &st, &ct);
+    aidnav_sincos(psi, &sp, &cp);
     R[0][0] = cp * ct;
     R[0][1] = cp * st * sf - sp * cf;
     R[0][2] = cp * st * cf + sp * sf;
@@ -339,7 +343,7 @@ static void update_velocity(aidnav_t *nav)
 
 static void update_psi_dot(aidnav_t *nav)
 {
-    double R[3][3], w_in[3], w_nb[3], RM, RN;
+    double R[3][3], w_in[3], w_nb[3], RM, RN, sL, cL, sr, cr, cpt;
     const double L = nav->origin_lat + nav->p_dr[0] / nav->RM0;
     const double h = -nav->depth;
     int i;
@@ -348,15 +352,18 @@ static void update_psi_dot(aidnav_t *nav)
         return;
     }
     radii(L, &RM, &RN);
-    /* w_in = w_ie + w_en (NED) */
-    w_in[0] = OMEGA_E * cos(L) + nav->v_n[1] / (RN + h);
+    aidnav_sincos(L, &sL, &cL);
+    /* w_in = w_ie + w_en (NED); tan L as sin L / cos L (|L| < pi/2) */
+    w_in[0] = OMEGA_E * cL + nav->v_n[1] / (RN + h);
     w_in[1] = -nav->v_n[0] / (RM + h);
-    w_in[2] = -OMEGA_E * sin(L) - nav->v_n[1] * tan(L) / (RN + h);
+    w_in[2] = -OMEGA_E * sL - nav->v_n[1] * (sL / cL) / (RN + h);
     rot_nb(nav->roll, nav->pitch, nav->psi_g, R);
     /* w_nb = w_ib - R_nb' w_in */
     for (i = 0; i < 3; i++)
         w_nb[i] = nav->rate[i] - (R[0][i] * w_in[0] + R[1][i] * w_in[1] + R[2][i] * w_in[2]);
-    nav->psi_dot = (w_nb[1] * sin(nav->roll) + w_nb[2] * cos(nav->roll)) / cos(nav->pitch);
+    aidnav_sincos(nav->roll, &sr, &cr);
+    aidnav_sincos(nav->pitch, NULL, &cpt);
+    nav->psi_dot = (w_nb[1] * sr + w_nb[2] * cr) / cpt;
 }
 
 static uint32_t attitude_flag(const aidnav_t *nav, int64_t t)
@@ -625,11 +632,12 @@ aidnav_status_t aidnav_heading(aidnav_t *nav, const aidnav_heading_in_t *s)
 static void fix_local(const aidnav_t *nav, const aidnav_fix_in_t *s, double lat0,
                       double lon0, double RM0, double RN0, double p[2], double sw[2])
 {
-    double R[3][3], slant, sig;
+    double R[3][3], slant, sig, c0;
     const double *r = nav->cfg.lever_transponder;
     int i;
+    aidnav_sincos(lat0, NULL, &c0);
     p[0] = (s->latitude - lat0) * RM0;
-    p[1] = wrap_pi(s->longitude - lon0) * RN0 * cos(lat0);
+    p[1] = wrap_pi(s->longitude - lon0) * RN0 * c0;
     /* transponder at p + R_nb r_tp (§6), with held attitude and compass */
     rot_nb(nav->roll, nav->pitch, nav->heading_c, R);
     for (i = 0; i < 2; i++) p[i] -= R[i][0] * r[0] + R[i][1] * r[1] + R[i][2] * r[2];
@@ -769,8 +777,10 @@ aidnav_status_t aidnav_fix(aidnav_t *nav, const aidnav_fix_in_t *s,
 void aidnav_to_latlon(const aidnav_t *nav, double north, double east,
                       double *lat, double *lon)
 {
+    double c0;
+    aidnav_sincos(nav->origin_lat, NULL, &c0);
     *lat = nav->origin_lat + north / nav->RM0;
-    *lon = wrap_pi(nav->origin_lon + east / (nav->RN0 * cos(nav->origin_lat)));
+    *lon = wrap_pi(nav->origin_lon + east / (nav->RN0 * c0));
 }
 
 static void fill_solution(const aidnav_t *nav, int64_t t, const double *x,

@@ -1,10 +1,10 @@
 # The C99 core: build/libaidnav.a (strict flags, no heap, no I/O but the file
 # backend's own translation unit), the no-heap check and the Cortex-M build.
-CORE_SRCS := lib/lkf.c lib/nav7.c lib/aidnav.c lib/aidnav_store_mem.c lib/aidnav_store_file.c
+CORE_SRCS := lib/lkf.c lib/nav7.c lib/aidnav.c lib/aidnav_trig.c lib/aidnav_store_mem.c lib/aidnav_store_file.c
 CORE_HDRS := $(wildcard lib/*.h)
 CORE_OBJS := $(patsubst lib/%.c,$(BUILD)/core/%.o,$(CORE_SRCS))
 # The embedded build leaves out the file backend (stdio).
-CROSS_SRCS := lib/lkf.c lib/nav7.c lib/aidnav.c lib/aidnav_store_mem.c
+CROSS_SRCS := lib/lkf.c lib/nav7.c lib/aidnav.c lib/aidnav_trig.c lib/aidnav_store_mem.c
 
 $(BUILD)/core/%.o: lib/%.c $(CORE_HDRS)
 	@mkdir -p $(@D)
@@ -41,7 +41,7 @@ HELP_LINES += "make~check-nomalloc~~fail~if~build/libaidnav.a~references~malloc/
 HELP_LINES += "make~cross~~~~~~~~~~~Cortex-M7~build~of~the~core:~text/data/bss,~worst~stack~frame"
 
 # C unit tests of the core, plain and under ASan + UBSan.
-CORE_TESTS := test_lkf test_nav test_carry
+CORE_TESTS := test_lkf test_nav test_carry test_trig
 $(BUILD)/tests/%: tests/%.c tests/testmission.h $(BUILD)/libaidnav.a
 	@mkdir -p $(@D)
 	$(CC) $(TEST_CFLAGS) -Itests $< $(BUILD)/libaidnav.a -lcmocka -lm -o $@
