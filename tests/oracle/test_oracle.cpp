@@ -419,6 +419,20 @@ static const OracleRun &oracle_mission(int id = M_NORMAL) {
     return r[id];
 }
 
+/* The oracle in the C core's own float32-increment form (MODEL.md §5: the
+ * increments rounded to float, the residue carried into the next step). */
+static const OracleRun &oracle_mission_f32(int id) {
+    static OracleRun r[M_COUNT];
+    static bool done[M_COUNT] = {false, false, false};
+    if (!done[id]) {
+        Oracle::Options opt;
+        opt.float_increments = true;
+        run_oracle(mission_config(false), the_mission(id), opt, &r[id]);
+        done[id] = true;
+    }
+    return r[id];
+}
+
 static void test_oracle_runs_the_mission_with_more_than_10000_steps() {
     const OracleRun &r = oracle_mission();
     EXPECT(r.status == OR_OK, "oracle status %d", r.status);
@@ -1052,15 +1066,17 @@ static void test_core_runs_the_missions() {
 }
 
 /*
- * Per-quantity tolerances, C core vs oracle (exact paper form).  The C core
- * differs by construction in:
- *  (a) the DR increments of each step are rounded to float32 (MODEL §5) and
- *      summed: its p_DR, psi_g drift from the exact ones by the summed
- *      rounding errors, <= 2^-25 relative per increment (|dp| ~ 0.2 m ->
- *      <= 6e-9 m, |dpsi| <= 5e-3 rad -> <= 1.5e-10 rad per step); measured
- *      in test_float_increments_effect_is_below_tolerances (oracle vs
- *      oracle-with-rounding), the bound used below is that measured effect
- *      times 2 plus the double-rounding floor;
+ * Per-quantity tolerances, C core vs oracle.  The core is compared with the
+ * oracle in the core's own float32-increment form (oracle_mission_f32: the
+ * increments rounded to float32, the residue carried into the next step,
+ * MODEL §5; issue 14).  Against the exact paper form the carry moves the
+ * residue of the 300-s gap's step (|dp| ~ 630 m, up to 3e-5 m) into the
+ * 0.1-s step after it, and the gap-widened heading update amplifies it to
+ * 7.8e-6 m (test_float_increments_effect_is_below_tolerances prints it per
+ * mission): above these tolerances, and the core of main before issue 14
+ * (GCC 12.2 dropped the carry on x86-64) fails against the float32 form by
+ * exactly that much.  Besides, the C core differs by construction in:
+ *  (a) (none left from the float32 increments: the oracle has them too);
  *  (b) the estimate form y = J x + offset (p ~ 2.5 km kept in the state:
  *      rounding ~ 2.5e3 * 2^-52 = 5e-13 m per operation);
  *  (c) sequential scalar vs joint 2-row Joseph updates, and a different
@@ -1069,18 +1085,15 @@ static void test_core_runs_the_missions() {
  *      smoother rebuilds Q from it): <= 0.5/65535 * dt * q_nolock =
  *      1.9e-7 m^2 in the two partial steps of each lock change.
  * The same tolerances for the three missions (normal, fix step, gap),
- * filtered and smoothed, per epoch.  Measured (largest of the three
- * missions and of filtered/smoothed; the gap's and the recoveries' epochs
- * are not the worst ones):
- *   north/east 3.9e-7 m, heading 1.2e-9 rad, sigma_north/east 5.5e-8 rel,
- *   cov_ne 7.0e-9, sigma_heading 1.2e-8 rel, sigma_compass 8.1e-9 rel,
- *   compass error 9.0e-10 rad, gyro error 2.3e-12 rad/s, fix errors
- *   2.7e-7 m; gate: NIS 2.8e-7 rel, innovation 2.5e-7 of max(1 m, |nu|).
- * The innovation is relative: the first fix after the 300-s gap has
- * |nu| = 32 m and differs by 7.8e-6 m (the prior there was just moved ~20 m
- * by the heading update under the gap-widened covariance; not the float32
- * increments: the oracle with them moves that innovation by 4.8e-10 m),
- * the same relative size as the normal missions' 3.1e-7 m at |nu| = 1.8 m.
+ * filtered and smoothed, per epoch.  Measured against the float32 form
+ * (issue 14; largest of the three missions and of filtered/smoothed):
+ *   north/east 3.3e-7 m, heading 2.5e-10 rad, sigma_north/east 5.5e-8 rel,
+ *   cov_ne 7.0e-9, sigma_heading 1.2e-8 rel, sigma_compass 7.6e-9 rel,
+ *   compass error 2.6e-10 rad, gyro error 7.9e-13 rad/s, fix errors
+ *   4.3e-8 m; gate: NIS 2.5e-7 rel, innovation 1.8e-7 of max(1 m, |nu|).
+ * (Against the exact form the first fix after the gap, |nu| = 32 m,
+ * differed by 7.8e-6 m: that was the carried residue above, not the
+ * heading update under the gap-widened covariance as first thought.)
  */
 struct Tol {
     double pos = 1e-6;          /* m */
@@ -1197,8 +1210,8 @@ static void test_core_filtered_solution_agrees_with_oracle() {
         if (c.status != AIDNAV_OK) { fail("%s: no C core run (%s)", kMissionName[id], aidnav_status_str(c.status)); continue; }
         char what[40];
         std::snprintf(what, sizeof what, "%s filt", kMissionName[id]);
-        dump(what, c.filt, oracle_mission(id).filt);
-        compare(what, c.filt, oracle_mission(id).filt, Tol(), kFlagMask, &oracle_mission(id));
+        dump(what, c.filt, oracle_mission_f32(id).filt);
+        compare(what, c.filt, oracle_mission_f32(id).filt, Tol(), kFlagMask, &oracle_mission_f32(id));
     }
 }
 
@@ -1208,14 +1221,14 @@ static void test_core_smoothed_solution_agrees_with_oracle() {
         if (c.status != AIDNAV_OK) { fail("%s: no C core run (%s)", kMissionName[id], aidnav_status_str(c.status)); continue; }
         char what[40];
         std::snprintf(what, sizeof what, "%s smooth", kMissionName[id]);
-        dump(what, c.smooth, oracle_mission(id).smooth);
-        compare(what, c.smooth, oracle_mission(id).smooth, Tol(), kFlagMask | AIDNAV_F_GAP);
+        dump(what, c.smooth, oracle_mission_f32(id).smooth);
+        compare(what, c.smooth, oracle_mission_f32(id).smooth, Tol(), kFlagMask | AIDNAV_F_GAP);
     }
 }
 
 static void gate_decisions_agree(int id) {
     const CoreRun &c = core_mission(id);
-    const OracleRun &o = oracle_mission(id);
+    const OracleRun &o = oracle_mission_f32(id);
     const char *name = kMissionName[id];
     EXPECT(c.fixes.size() == o.fixes.size(), "%s: %zu fix results vs %zu", name, c.fixes.size(), o.fixes.size());
     const Tol t = Tol();
@@ -1270,14 +1283,10 @@ static void test_core_gate_decisions_agree_with_oracle() {
     for (int id = 0; id < M_COUNT; ++id) gate_decisions_agree(id);
 }
 
-static void test_float_increments_effect_is_below_tolerances() {
-    /* the oracle with the C core's float32 DR increments vs the exact form:
-     * the size of effect (a) above, measured */
-    OracleRun f;
-    Oracle::Options opt;
-    opt.float_increments = true;
-    run_oracle(mission_config(false), the_mission(), opt, &f);
-    const OracleRun &o = oracle_mission();
+static void float_increments_effect(int id) {
+    /* the oracle with the C core's float32 DR increments vs the exact form */
+    const OracleRun &f = oracle_mission_f32(id);
+    const OracleRun &o = oracle_mission(id);
     EXPECT(f.status == OR_OK && f.filt.size() == o.filt.size(), "float-increment run failed");
     double dp = 0, dh = 0, dps = 0, dhs = 0;
     for (std::size_t k = 0; k < std::min(f.filt.size(), o.filt.size()); ++k) {
@@ -1286,11 +1295,17 @@ static void test_float_increments_effect_is_below_tolerances() {
         dps = std::max(dps, std::max(std::fabs(f.smooth[k].north - o.smooth[k].north), std::fabs(f.smooth[k].east - o.smooth[k].east)));
         dhs = std::max(dhs, std::fabs(wrap_pi(f.smooth[k].heading - o.smooth[k].heading)));
     }
-    std::printf("    float32 increments change: filtered position %.2e m, heading %.2e rad; "
-                "smoothed %.2e m, %.2e rad\n", dp, dh, dps, dhs);
+    std::printf("    %-8s float32 increments change: filtered position %.2e m, heading %.2e rad; "
+                "smoothed %.2e m, %.2e rad\n", kMissionName[id], dp, dh, dps, dhs);
+    if (id == M_GAP) return;   /* the carried residue of the gap's step: see Tol */
+    /* without a gap the increments' effect stays well inside the tolerances */
     const Tol t;
     EXPECT(2 * dp <= t.pos && 2 * dps <= t.pos, "the float32 effect (%.2e m) is not well inside the position tolerance", dp);
     EXPECT(2 * dh <= t.heading && 2 * dhs <= t.heading, "the float32 effect (%.2e rad) is not well inside the heading tolerance", dh);
+}
+
+static void test_float_increments_effect_is_below_tolerances() {
+    for (int id = 0; id < M_COUNT; ++id) float_increments_effect(id);
 }
 
 int main() {

@@ -16,7 +16,7 @@ smoothed:
 The along-track (east) difference is the largest; it is already ~1e-8 m at
 the second step (before any fix update) and reaches ~1e-7 m by 300 s.  It is not the float32
 DR increments of MODEL.md §5 alone: the oracle with --float-increments
-moves by <= 6e-12 m (measured below).  The in-process comparison of the two
+moves by <= 1e-8 m (measured below).  The in-process comparison of the two
 cores (tests/oracle/test_oracle.cpp, 12 450 steps) shows the same orders
 (2.4e-7 m, 5e-8 relative).  The tolerances are >= 45x (position), >= 900x
 (heading) and >= 500x (sigmas) above the measured differences.
@@ -193,8 +193,11 @@ def test_float_increments_change_the_oracle_by_far_less_than_the_tolerance(missi
     f = read_nav(d / "float.lcmlog")
     for ch in ("NAV_FILTERED", "NAV_SMOOTHED"):
         dd = differences(f[ch], o[ch])
-        # measured: 6e-12 m north, 2.3e-13 m east, 3.8e-12 rad
-        assert max(dd["north_m"], dd["east_m"]) < 1e-9 and dd["heading_rad"] < 1e-10, dd
+        print(ch, {k: dd[k] for k in ("north_m", "east_m", "heading_rad")})
+        # measured (filtered): 9.1e-10 m north, 9.9e-9 m east, 9.3e-12 rad.  Until
+        # issue 14 it was 6e-12 m: GCC 12.2 had folded the oracle's float round
+        # trip away, so --float-increments rounded nothing.
+        assert max(dd["north_m"], dd["east_m"]) < 5e-8 and dd["heading_rad"] < 1e-10, dd
 
 
 # ---------------------------------------------------------------------------
