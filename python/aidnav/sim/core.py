@@ -340,6 +340,26 @@ def _survey(model: ErrorModel, duration: float | None) -> Plan:
     return p
 
 
+STATIC_DEPTH_M = 100.0          # static: the vehicle rests on a 100 m deep seabed ...
+STATIC_HEADING_DEG = 30.0       # ... heading 030 (true), at the start position
+
+
+def _static(model: ErrorModel, duration: float | None) -> Plan:
+    # A static record for sensor identification (aidnav-identify allan,
+    # docs/IDENTIFY.md): the vehicle rests on the seabed, a fixed transponder
+    # under the vessel's HiPAP, for hours (default 12 h).  Speed zero, constant
+    # heading and depth, and no motion: resting on the seabed the vehicle does
+    # not roll, pitch or yaw, so the scenario sets the motion amplitudes of the
+    # model to zero (roll_amp_deg, pitch_amp_deg, yaw_amp_deg; the turn keys do
+    # not apply).  Every sensor error model is the one of the other scenarios.
+    # The vessel keeps loosely around the transponder as in the other
+    # scenarios (80-150 m horizontal), so the slant range varies slowly.
+    d = 12.0 * 3600.0 if duration is None else duration
+    model.roll_amp_deg = model.pitch_amp_deg = model.yaw_amp_deg = 0.0
+    return Plan("static", d, 0.0, math.radians(STATIC_HEADING_DEG), RampSet(),
+                STATIC_DEPTH_M, RampSet())
+
+
 SCENARIOS = {
     "paper": (_paper, "the paper's run: 2.1 m/s due east, 45 deg port turn at 800 s, "
                       "depth 100 -> 400 m, 1600 s"),
@@ -347,6 +367,8 @@ SCENARIOS = {
                         "neighbours opposite and >= 30 min apart, 4 h"),
     "dropout": (_dropout, "paper + a 10 min HiPAP dropout (850-1450 s) + 3 % gross "
                           "fix outliers of 20-50 m"),
+    "static": (_static, "at rest on a 100 m seabed under the vessel's HiPAP, heading 030, "
+                        "no motion, 12 h (sensor identification: aidnav-identify allan)"),
 }
 
 
@@ -473,7 +495,7 @@ def simulate(plan: Plan, model: ErrorModel, *, seed: int, start_us: int,
     del z_ramp
     # pitch: along the flight path (diving = bow down) plus oscillation
     pitch_path = -np.arctan2(z_rate, u)
-    pitch_pathd = -(z_acc * u) / (u * u + z_rate * z_rate)
+    pitch_pathd = -(z_acc * u) / np.maximum(u * u + z_rate * z_rate, 1e-300)   # 0 at rest (static)
     p_w, p_wd = tones(r_motion, t, math.radians(model.pitch_amp_deg), (9.0, 14.0))
     theta = pitch_path + p_w
     thetad = pitch_pathd + p_wd
