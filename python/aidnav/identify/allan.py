@@ -37,6 +37,8 @@ SENSORS = ("compass", "gyro", "fix", "dvl")
 MAX_MISSING = 0.001                         # share of samples that may be filled in
 MAX_GAP_SAMPLES = 10                        # a longer gap is refused
 GOF_FACTOR = 2.0                            # chi2 above this times the largest simulated one: not static
+TREND_Z = 5.0                               # a trend this many standard errors from zero: not static
+AXES = {"fix": ("north", "east"), "dvl": ("x", "y", "z")}
 SPAN_IDENTIFIABLE = 10.0                    # a 95 % interval wider than this factor: not identifiable
 
 
@@ -111,7 +113,7 @@ def regular(path, channel, utime, values, valid=None):
     if missing:
         worst = int(np.argmax(k))
         gap_s = (k[worst] - 1) * tau0_us * 1e-6
-        at_s = (u[worst] - u[0]) * 1e-6
+        at_s = (u[worst] - u[0] + tau0_us) * 1e-6          # the first missing sample
         if missing > MAX_MISSING * n or k[worst] - 1 > MAX_GAP_SAMPLES:
             raise CliError(f"{path}: {channel}: the record is not continuous: {missing} of {n} samples "
                            f"missing (longest gap {gap_s:.3g} s at {at_s:.1f} s); the Allan variance "
@@ -289,7 +291,18 @@ def analyse(path, ser: Series, *, reps=40, seed=1, fix_k=0.006, progress=None):
     f = A.fit(av, m, ser.tau0, n, ser.block, n_axes, colored)
     boot = A.bootstrap(f, m, ser.tau0, n, ser.block, n_axes, colored, reps, seed, progress=progress)
     chi2_max = float(np.max(boot.chi2))
-    # static?  A drift (or any motion) shows as Allan variance at long
+    # static?  A drift: the trend of the record against its standard error
+    # under the fitted noise (a slow Gauss-Markov process cannot hide it: its
+    # integrated autocovariance enters the standard error).
+    slope, z = A.trend_z(ser.y, ser.tau0, f)
+    j = int(np.argmax(np.abs(z)))
+    if abs(z[j]) > TREND_Z:
+        sc, unit = DISPLAY[ser.sensor]
+        axis = f" ({AXES[ser.sensor][j]})" if len(z) > 1 else ""
+        raise CliError(f"{path}: {ser.channel}: not a static record: the {ser.sensor} error{axis} "
+                       f"drifts by {slope[j] * 3600 * sc:.3g} {unit} per hour, {abs(z[j]):.3g} standard "
+                       f"errors from zero under the fitted noise model (at most {TREND_Z:g} allowed)")
+    # A change of regime (or any motion) shows as Allan variance at long
     # averaging times the model cannot follow, or as a time constant pushed
     # to the end of the search (a random walk looks like T -> infinity).
     if f.chi2 > GOF_FACTOR * chi2_max:
@@ -297,9 +310,11 @@ def analyse(path, ser: Series, *, reps=40, seed=1, fix_k=0.006, progress=None):
         tau = m[i] * ser.tau0
         ratio = math.exp(-f.resid[i])
         model = "white noise + Gauss-Markov" if colored else "white noise (the filter's DVL model)"
+        fac = max(ratio, 1.0 / ratio)
         raise CliError(f"{path}: {ser.channel}: not a static record: the Allan variance of the "
-                       f"{ser.sensor} error at {tau:.4g} s is {1 / ratio:.3g} times what {model} "
-                       f"can explain (fit chi2 {f.chi2:.3g}; at most {chi2_max:.3g} in {reps} records "
+                       f"{ser.sensor} error at {tau:.4g} s is {fac:.3g} times "
+                       f"{'above' if ratio > 1 else 'below'} the best fit of {model} "
+                       f"(fit chi2 {f.chi2:.3g}; at most {chi2_max:.3g} in {reps} records "
                        "simulated from the fit): drift, motion or a change during the record")
     if colored and f.at_bound and f.T > 0.2 * L:
         raise CliError(f"{path}: {ser.channel}: not a static record, or too short: the colored "
@@ -315,18 +330,27 @@ def analyse(path, ser: Series, *, reps=40, seed=1, fix_k=0.006, progress=None):
         r = np.array([d[attr] for d in reps_d])
         if not (np.isfinite(v) and v > 0):
             params.append(dict(name=name, attr=attr, section=sec, key=key, unit=unit,
-                               value=None, lo=None, hi=None))
+                               value=None, lo=None, hi=None, identifiable=False))
             bad.append((name, key, "k * slant range alone exceeds the fitted white sigma"))
             continue
         lo, hi, _ = A.interval(v, r)
-        ok = hi / lo <= SPAN_IDENTIFIABLE and np.isfinite(lo) and np.isfinite(hi)
+        ok = bool(np.isfinite(lo) and np.isfinite(hi) and hi / lo <= SPAN_IDENTIFIABLE)
         params.append(dict(name=name, attr=attr, section=sec, key=key, unit=unit,
-                           value=v * scale, lo=lo * scale, hi=hi * scale, identifiable=bool(ok)))
+                           value=v * scale, lo=lo * scale, hi=hi * scale, identifiable=ok))
         if not ok:
             bad.append((name, key, f"95 % interval spans a factor {hi / lo:.3g}"))
-        elif key:
-            ini.append((sec, key, f"{v * scale:.6g}",
-                        f"aidnav-identify allan: 95 % interval [{lo * scale:.4g}, {hi * scale:.4g}] {unit}"))
+    # the colored sigma and tau go together: with one of them unknown, the
+    # other alone is no model (at tau << T the data fix only s^2 / T)
+    pair = [p for p in params if p["attr"] in ("s", "T")]
+    if any(not p["identifiable"] for p in pair):
+        for p in pair:
+            if p["identifiable"]:
+                p["identifiable"] = False
+                bad.append((p["name"], p["key"], "its colored partner is not identifiable"))
+    for p in params:
+        if p["identifiable"] and p["key"]:
+            ini.append((p["section"], p["key"], f"{p['value']:.6g}",
+                        f"aidnav-identify allan: 95 % interval [{p['lo']:.4g}, {p['hi']:.4g}] {p['unit']}"))
     if ser.sensor in INTERVAL_KEY:
         ini.append(("model", INTERVAL_KEY[ser.sensor], f"{ser.tau0:.6g}",
                     "aidnav-identify allan: the record's median sample interval"))

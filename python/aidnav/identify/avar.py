@@ -23,6 +23,7 @@ Depends on numpy, scipy and allantools only.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -127,8 +128,9 @@ def oavar_fast(y, m, block=1):
     out = np.zeros(len(m))
     for row in yb:
         x = np.concatenate(([0.0], np.cumsum(row)))
-        for i, mm in enumerate(np.asarray(m) // block):
-            d = x[2 * mm:] - 2.0 * x[mm:-mm] + x[:-2 * mm]
+        for i, mm in enumerate(int(v) for v in np.asarray(m) // block):
+            sums = x[mm:] - x[:-mm]                 # window sums of mm samples
+            d = sums[mm:] - sums[:-mm]              # x[k+2m] - 2 x[k+m] + x[k]
             out[i] += np.dot(d, d) / (2.0 * mm * mm * len(d))
     return out / len(yb)
 
@@ -140,18 +142,22 @@ def weights(m, n, block, frac_white, n_axes):
     dominates, random-walk FM (alpha -2) where the Gauss-Markov part does
     (tau < T; beyond T it is white again).  Var(log AVAR) ~ 2/edf.  They make
     the fit efficient; the intervals come from the bootstrap."""
-    import allantools
     nb = n // block
     w = []
     for mm, fw in zip(np.asarray(m) // block, frac_white):
-        alpha = 0 if fw >= 0.5 else -2
-        try:
-            edf = float(allantools.edf_greenhall(alpha=alpha, d=2, m=int(mm), N=int(nb),
-                                                 overlapping=True, modified=False))
-        except Exception:                                   # outside its tables
-            edf = max(nb / mm - 1.0, 1.0)
-        w.append(max(edf, 1.0) * n_axes / 2.0)
+        w.append(_edf(0 if fw >= 0.5 else -2, int(mm), int(nb)) * n_axes / 2.0)
     return np.array(w)
+
+
+@functools.lru_cache(maxsize=4096)
+def _edf(alpha, m, n):
+    import allantools
+    try:
+        edf = float(allantools.edf_greenhall(alpha=alpha, d=2, m=m, N=n,
+                                             overlapping=True, modified=False))
+    except Exception:                                       # outside its tables
+        edf = max(n / m - 1.0, 1.0)
+    return max(edf, 1.0)
 
 
 @dataclass
@@ -190,7 +196,8 @@ def fit(avar, m, tau0, n, block=1, n_axes=1, colored=True, T_max=None):
             fw = np.ones(len(m))
             continue
         best = None
-        for T in np.geomspace(T_lo, T_hi, 60):
+        grid = np.geomspace(T_lo, T_hi, 40) if _pass == 0 else [math.exp(x[2])]
+        for T in grid:
             A = np.stack([1.0 / m, gm_avar(m, tau0 / T)], axis=1) / avar[:, None]
             coef, _ = nnls(A * sw[:, None], sw)
             if coef[0] <= 0:
@@ -219,6 +226,26 @@ def fit(avar, m, tau0, n, block=1, n_axes=1, colored=True, T_max=None):
         at_bound = abs(x[2] - ub[2]) < 1e-3 or abs(x[2] - lb[2]) < 1e-3
         f = Fit(math.exp(x[0]), math.exp(x[1]), math.exp(x[2]), float(r @ r), at_bound, r / sw)
     return f
+
+
+def trend_z(y, tau0, f: Fit):
+    """The least-squares slope of each axis (units per second) and its
+    distance from zero in standard errors under the fitted noise model:
+    Var(slope) = S / sum(t^2) ~ 12 S tau0 / L^3 for a record of length L >> T,
+    S = sigma_w^2 + s^2 (1 + a) / (1 - a) the sum of the noise's
+    autocovariance over all lags.  A drift
+    shows here long before the Allan variance at L/16 can tell it from a
+    slow Gauss-Markov process."""
+    y = np.atleast_2d(y)
+    n = y.shape[1]
+    t = (np.arange(n) - (n - 1) / 2.0) * tau0
+    slope = (y - y.mean(axis=1, keepdims=True)) @ t / np.dot(t, t)
+    S = f.sigma_w ** 2
+    if f.T is not None and f.s > 0:
+        a = math.exp(-tau0 / f.T)
+        S += f.s ** 2 * (1.0 + a) / (-math.expm1(-tau0 / f.T))
+    var = S / np.dot(t, t)          # sum_ij t_i t_j R(i-j) / (sum t^2)^2, t slow against R
+    return slope, slope / math.sqrt(var)
 
 
 # ---------------------------------------------------------------------------
