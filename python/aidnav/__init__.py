@@ -7,6 +7,8 @@ Subpackages, by subject (each says in its own docstring what it may import):
   aidnav.can      the vehicle CAN bus: DBC codec, dumps, aidnav-can2lcm / -lcm2can
   aidnav.serial   vessel and sensor serial telegrams: parsers, aidnav-serial2lcm,
                   aidnav-fixcombine (DGPS + HiPAP -> position fixes)
+  aidnav.identify sensor error models from data (aidnav-identify allan:
+                  Allan deviation fit of a static record)
 Modules shared by all of them: aidnav.cli (command-line plumbing, where the C
 tools are), aidnav.lcmio (resynchronising LCM log reader), aidnav.seawater
 (depth from pressure).  The filter itself is the C core (lib/); the Python

@@ -253,3 +253,29 @@ def test_usage_errors(tmp_path, args, words):
     assert p.stderr.strip().splitlines()[-1].startswith(("aidnav-identify", "usage"))
     assert all(w in p.stderr for w in words), p.stderr
     assert "Traceback" not in p.stderr
+
+
+# ---------------------------------------------------------------------------
+# the maximum-likelihood machinery of the mission mode (identify/mle.py),
+# with a stand-in likelihood: the exact one of white + Gauss-Markov records
+# ---------------------------------------------------------------------------
+def test_maximum_likelihood_estimates_standard_errors_and_a_flat_profile():
+    from aidnav.identify import mle
+    rng = np.random.default_rng(2)
+    truth = dict(white=0.5, colored=1.0, tau=20.0)
+    f0 = A.Fit(truth["white"], truth["colored"], truth["tau"])
+    ys = [A.simulate(rng, f0, 1500, 1.0, 1)[0] for _ in range(2)]     # two "missions", jointly
+
+    def ll(v):
+        return sum(mle.exact_loglik_white_gm(y, 1.0, v["white"], v["colored"], v["tau"]) for y in ys)
+
+    def ll_flat(v):                                  # a key the data do not see
+        return ll(v) + 0.0 * v["flat"]
+    r = mle.fit(ll_flat, dict(white=1.0, colored=2.0, tau=50.0, flat=3.0))
+    for k, v in truth.items():                      # within 3 standard errors (log space)
+        assert abs(math.log(r.values[k] / v)) < 3 * r.se_log[k], (k, r.values[k], r.se_log[k])
+    assert math.isinf(r.se_log["flat"])
+    mle.profile(ll_flat, r, points=5)
+    assert r.identifiable == dict(white=True, colored=True, tau=True, flat=False)
+    vals, prof = r.profiles["tau"]
+    assert np.argmax(prof) == 2 and r.loglik >= prof.max() - 1e-6
