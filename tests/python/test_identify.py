@@ -279,3 +279,17 @@ def test_maximum_likelihood_estimates_standard_errors_and_a_flat_profile():
     assert r.identifiable == dict(white=True, colored=True, tau=True, flat=False)
     vals, prof = r.profiles["tau"]
     assert np.argmax(prof) == 2 and r.loglik >= prof.max() - 1e-6
+
+
+@pytest.mark.parametrize("sw,s,T", [(0.5, 1.0, 20.0), (0.1, 2.0, 300.0), (2.0, 0.1, 3.0)])
+def test_the_steady_state_likelihood_equals_the_full_kalman_recursion(sw, s, T):
+    from aidnav.identify import mle
+    y = A.simulate(np.random.default_rng(5), A.Fit(0.5, 1.0, 20.0), 3000, 1.0, 1)[0]
+    a, q, r = math.exp(-1.0 / T), s * s * -math.expm1(-2.0 / T), sw * sw
+    x, P, ll = 0.0, s * s, 0.0
+    for v in y:
+        S = P + r
+        ll -= 0.5 * (math.log(2 * math.pi * S) + (v - x) ** 2 / S)
+        K = P / S
+        x, P = a * (x + K * (v - x)), a * a * P * (1 - K) + q
+    assert mle.exact_loglik_white_gm(y, 1.0, sw, s, T) == pytest.approx(ll, rel=1e-12, abs=1e-9)

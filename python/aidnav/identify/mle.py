@@ -142,18 +142,31 @@ def exact_loglik_white_gm(y, tau0, sigma_w, s, T):
     stationary sampled Gauss-Markov (s, T), by the scalar Kalman filter
     (innovations nu, variances S: -1/2 sum(log 2 pi S + nu^2 / S)).  The
     stand-in likelihood of the tests, and a second opinion on allan fits."""
+    from scipy.signal import lfilter
     a = math.exp(-tau0 / T)
     q = s * s * (-math.expm1(-2.0 * tau0 / T))
     r = sigma_w * sigma_w
+    y = np.asarray(y, dtype=float)
     x, P = 0.0, s * s
     ll = 0.0
-    for v in np.asarray(y, dtype=float):
+    for k, v in enumerate(y):
         S = P + r
         nu = v - x
         ll -= 0.5 * (math.log(2.0 * math.pi * S) + nu * nu / S)
         K = P / S
-        x += K * nu
-        P *= (1.0 - K)
-        x *= a
-        P = a * a * P + q
+        x = a * (x + K * nu)
+        P_new = a * a * P * (1.0 - K) + q
+        if abs(P_new - P) <= 1e-15 * P:
+            # the Riccati recursion has converged: the rest is the
+            # time-invariant filter x+ = a(1-K) x + a K y, vectorised
+            P = P_new
+            rest = y[k + 1:]
+            if len(rest):
+                S = P + r
+                K = P / S
+                xp, _ = lfilter([0.0, a * K], [1.0, -a * (1.0 - K)], rest, zi=[x])
+                nu = rest - xp
+                ll -= 0.5 * (len(rest) * math.log(2.0 * math.pi * S) + float(nu @ nu) / S)
+            return ll
+        P = P_new
     return ll
