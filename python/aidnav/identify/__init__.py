@@ -5,6 +5,11 @@
             bootstrap intervals, the static checks, the INI keys it implies
   avar.py   the exact Allan variance of the sampled model, the weighted fit,
             the parametric bootstrap (numpy, scipy, allantools only)
+  mle.py    maximum likelihood over log-parameters of a likelihood passed in
+            (Hessian standard errors, profiles, "not identifiable"): the
+            machinery of the mission mode, to be driven by the binding's
+            batch log-likelihood (aidnav.Navigator, another branch); not yet
+            a command
   cli.py    the command line (aidnav-identify MODE ...)
 
 May import: numpy, scipy, allantools, matplotlib, aidnav.cli,
