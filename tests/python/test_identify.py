@@ -293,3 +293,31 @@ def test_the_steady_state_likelihood_equals_the_full_kalman_recursion(sw, s, T):
         K = P / S
         x, P = a * (x + K * (v - x)), a * a * P * (1 - K) + q
     assert mle.exact_loglik_white_gm(y, 1.0, sw, s, T) == pytest.approx(ll, rel=1e-12, abs=1e-9)
+
+
+def test_the_static_scenario_is_at_rest_under_a_fixed_transponder(tmp_path):
+    import aidnav
+    from aidnav.report import navlog as nl
+    log = tmp_path / "rest.lcmlog"
+    run(SIM, "--scenario", "static", "--duration", 120, "--seed", 4, "--set", "gyro_colored_deg_h=0.01",
+        "--set", "gyro_arw_deg_rth=0.001", "-o", log, "--quiet")
+    d = nl.read_logs([log], ["NAV_TRUTH", "ATTITUDE", "DVL", "POSITION_FIX"])
+    truth = nl.decode(d, "NAV_TRUTH", aidnav.nav_t)
+    assert len(truth) == 1200
+    for k in ("north_m", "east_m", "roll_rad", "pitch_rad"):
+        assert np.all(truth[k] == 0.0), k
+    assert np.all(truth["heading_rad"] == math.radians(HEADING_DEG))
+    assert np.all(truth["depth_m"] == 100.0)
+    fix = nl.decode(d, "POSITION_FIX", aidnav.position_fix_t)
+    lat0, lon0 = (float(x) for x in POSITION.split(","))
+    n, e = nl.to_local(fix["latitude_deg"], fix["longitude_deg"], lat0, lon0)
+    assert np.sqrt(np.mean(n ** 2 + e ** 2)) < 10.0           # scattered around the transponder
+    assert np.all((fix["slant_range_m"] > 94.0) & (fix["slant_range_m"] < 180.0))
+    dvl = nl.decode(d, "DVL", aidnav.dvl_t)
+    assert np.all(np.abs(dvl["velocity_m_s"]) < 0.015 * 6)     # zero + white noise
+    att = nl.decode(d, "ATTITUDE", aidnav.attitude_t)
+    # body rates: the earth rate alone (gyro error made negligible here), level
+    lat, psi = math.radians(lat0), math.radians(HEADING_DEG)
+    w = 7.292115e-5 * np.array([math.cos(lat) * math.cos(psi), -math.cos(lat) * math.sin(psi),
+                                -math.sin(lat)])
+    assert np.allclose(att["rate_rad_s"].mean(axis=0), w, rtol=0, atol=2e-7)

@@ -130,7 +130,7 @@ def short(tmp):
 def test_list_names_every_scenario_on_one_line():
     p = run_sim("--list")
     lines = p.stdout.strip().splitlines()
-    assert [ln.split()[0] for ln in lines] == ["paper", "survey", "dropout"]
+    assert [ln.split()[0] for ln in lines] == ["paper", "survey", "dropout", "static"]
     assert all(len(ln.split()) > 3 for ln in lines)
 
 
