@@ -63,6 +63,13 @@ def _pair(text: str, what: str):
     return a, b
 
 
+def _pair_nonneg(text: str):
+    a, b = _pair(text, "RANGE,ALONG")
+    if a < 0 or b < 0:
+        raise argparse.ArgumentTypeError(f"RANGE,ALONG: need values >= 0, got {text!r}")
+    return a, b
+
+
 def _window(text: str):
     s, d = _pair(text, "START,DURATION")
     if s < 0 or d <= 0:
@@ -209,6 +216,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--faults-json", metavar="F",
                    help="write the applied faults (what each did, which messages; an empty list "
                         "without fault options) and the events written per channel as JSON to F")
+    p.add_argument("--objects", type=int, metavar="N",
+                   help="place N seabed objects (0.5-3 m) in the surveyed area and pick them on every "
+                        "pass whose sidescan swath covers them (python/aidnav/sim/objects.py; "
+                        "docs/VERIFY.md)")
+    p.add_argument("--picks", metavar="F", help="with --objects: the target picks CSV for aidnav-verify")
+    p.add_argument("--objects-truth", metavar="F",
+                   help="with --objects: the true object positions (CSV) for aidnav-verify --objects-truth")
+    p.add_argument("--unlabelled-picks", action="store_true",
+                   help="with --picks: leave object_id empty (aidnav-verify associates them)")
+    p.add_argument("--pick-noise", type=_pair_nonneg, metavar="RANGE,ALONG", default=(0.1, 0.2),
+                   help="pick noise, 1 sigma in m: slant range, along track (default 0.1,0.2)")
     p.add_argument("--quiet", action="store_true", help="no progress and no fault list on stderr")
     return p
 
@@ -254,6 +272,12 @@ def parse(argv):
         p.error("--set fix_delay_min_s must not exceed fix_delay_max_s")
     if model.vessel_range_min_m > model.vessel_range_max_m:
         p.error("--set vessel_range_min_m must not exceed vessel_range_max_m")
+    if args.objects is not None and args.objects < 1:
+        p.error(f"--objects {args.objects}: want at least 1")
+    if (args.picks or args.objects_truth) and args.objects is None:
+        p.error("--picks and --objects-truth need --objects N")
+    if args.unlabelled_picks and not args.picks:
+        p.error("--unlabelled-picks needs --picks F")
     if (args.bad_utime or args.clock_zero_first) and (args.can_dump or args.serial_dump):
         p.error("--bad-utime/--clock-zero-first cannot be combined with --can-dump/--serial-dump "
                 "(the dumps' time formats cannot carry such stamps)")
@@ -286,7 +310,7 @@ def main(argv=None) -> int:
         if t >= plan.duration_s:
             p.error(f"fault at {t:g} s: after the end of the mission ({plan.duration_s:g} s)")
     outs = [args.output] + [x for x in (args.vessel_log, args.can_dump, args.serial_dump,
-                                        args.faults_json) if x]
+                                        args.faults_json, args.picks, args.objects_truth) if x]
     for path in outs:
         d = os.path.dirname(os.path.abspath(path))
         if not os.path.isdir(d):
@@ -325,6 +349,26 @@ def main(argv=None) -> int:
                 sys.stderr.write("\n")
             print(f"aidnav-sim: cannot write the dump: {e}", file=sys.stderr)
             return 3
+    if args.objects is not None:
+        from aidnav.sim import objects    # works from the NAV_TRUTH just written
+        progress("placing objects and picking them")
+        try:
+            info = objects.survey_objects(args.output, args.objects, args.seed, args.picks,
+                                          args.objects_truth, unlabelled=args.unlabelled_picks,
+                                          range_sigma=args.pick_noise[0], along_sigma=args.pick_noise[1])
+        except ValueError as e:
+            if show:
+                sys.stderr.write("\n")
+            print(f"aidnav-sim: objects: {e}", file=sys.stderr)
+            return 1
+        except OSError as e:
+            if show:
+                sys.stderr.write("\n")
+            print(f"aidnav-sim: cannot write the picks or the objects truth: {e}", file=sys.stderr)
+            return 1
+        if not args.quiet:
+            print(f"aidnav-sim: {info['objects']} objects, {info['picks']} picks, "
+                  f"{info['objects_seen']} objects seen at least once", file=sys.stderr)
     if args.faults_json:
         import json
         try:
