@@ -260,7 +260,7 @@ int main(int argc, char **argv)
         clock_gettime(CLOCK_MONOTONIC, &t0);
         pairs = open_out(out, "overlap_pairs.csv", path, sizeof path);
         if (!pairs) return 1;
-        fprintf(pairs, "pass_a,utime_a,side_a,pass_b,utime_b,side_b,penetration_m\n");
+        fprintf(pairs, "pass_a,utime_a,side_a,pass_b,utime_b,side_b,penetration_m,mpr_depth_m\n");
         cv.pairs_csv = pairs;
         if (verify_cover_overlap(&cv)) { fprintf(stderr, "aidnav-verify: out of memory\n"); return 1; }
         fclose(pairs);

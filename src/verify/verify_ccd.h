@@ -8,15 +8,19 @@
  * below.  With h much larger than the polygons, the penetration found is
  * horizontal, and it is the 2-D one of the polygons.
  *
- * What ccdMPRPenetration returns (libccd 2.1, mpr.c): MPR casts the ray
- * from an interior point of the Minkowski difference A - B (center1 -
- * center2) through the origin, finds the portal (face of A - B) the ray
- * leaves through, and returns the distance from the origin to that face
- * and the face normal.  That is the penetration along the centres'
- * direction's exit face, an upper bound of the minimum translation
- * distance, equal to it whenever the exit face is the nearest one (e.g.
- * footprints that overlap by a band, the case of adjacent lines).  The test
- * oracle (tests/python/test_verify.py) computes both with shapely.
+ * Measured against shapely on 20 000 random footprint/box pairs (the test
+ * tests/python/test_verify.py repeats it):
+ *  - ccdMPRIntersect alone: 2 false positives (footprints 5-10 cm apart);
+ *    ccdGJKIntersect: none.  verify_ccd_intersect takes MPR's answer and
+ *    confirms a yes with GJK (the count of MPR's rejected yeses is kept).
+ *  - ccdMPRPenetration's depth equals the minimum translation distance in
+ *    only 67 % of the intersecting pairs (EPA: 53 %): MPR reports the
+ *    distance to the portal its ray from the centres reaches, which for a
+ *    thin footprint crossing another is often not the nearest face.  So
+ *    verify_ccd_penetration computes the minimum translation distance
+ *    exactly (separating axes of the two convex polygons), and
+ *    verify_ccd_mpr_depth keeps libccd's for comparison (overlap_pairs.csv
+ *    has both).
  */
 #ifndef AIDNAV_VERIFY_CCD_H
 #define AIDNAV_VERIFY_CCD_H
@@ -24,7 +28,8 @@
 #define VERIFY_POLY_MAX 8
 
 typedef struct {
-    int n;                          /* vertices, convex (any order) */
+    int n;                          /* vertices; verify_poly_finish keeps their
+                                       convex hull, counter-clockwise */
     double x[VERIFY_POLY_MAX];      /* m, north */
     double y[VERIFY_POLY_MAX];      /* m, east */
     double cx, cy;                  /* vertex centroid (interior point) */
@@ -38,10 +43,14 @@ void verify_poly_finish(verify_poly_t *p);
 int verify_poly_aabb_overlap(const verify_poly_t *a, const verify_poly_t *b);
 /* libccd MPR: 1 when the prisms intersect (touching counts as either). */
 int verify_ccd_intersect(const verify_poly_t *a, const verify_poly_t *b);
-/* libccd MPR penetration: 0 and depth (m) / unit direction (n, e) when they
- * intersect, -1 when not. */
+/* Penetration: 0 and the minimum translation distance (m) with its unit
+ * direction (n, e: translate b by depth * dir to separate), -1 when disjoint. */
 int verify_ccd_penetration(const verify_poly_t *a, const verify_poly_t *b, double *depth,
                            double dir[2]);
+/* libccd's ccdMPRPenetration depth and direction (see above), -1 if none. */
+int verify_ccd_mpr_depth(const verify_poly_t *a, const verify_poly_t *b, double *depth, double dir[2]);
+/* MPR yeses that GJK refused, since the start of the process. */
+extern long verify_ccd_mpr_rejected;
 /* Point strictly inside or on the polygon (convex, any orientation)? */
 int verify_poly_contains(const verify_poly_t *p, double x, double y);
 /* Polygon area (m^2), vertices in order. */

@@ -17,7 +17,25 @@ static double wrap_pi(double a)
 }
 
 /* ------------------------------------------------------------ steps 1-2 */
+static void footprint_(verify_poly_t *p, const verify_seg_t *s, const verify_config_t *c, int side);
+
+/* Corners of a segment's footprint on one side, as a ring: end 0 inner,
+ * end 0 outer, end 1 outer, end 1 inner. */
+static void footprint_corners(const verify_seg_t *s, const verify_config_t *c, int side, double x[4], double y[4])
+{
+    verify_poly_t p;
+    footprint_(&p, s, c, side);
+    for (int i = 0; i < 4; i++) { x[i] = p.x[i]; y[i] = p.y[i]; }
+}
+
 static void footprint(verify_poly_t *p, const verify_seg_t *s, const verify_config_t *c, int side)
+{
+    footprint_(p, s, c, side);
+    p->h = c->prism_half_height;
+    verify_poly_finish(p);
+}
+
+static void footprint_(verify_poly_t *p, const verify_seg_t *s, const verify_config_t *c, int side)
 {
     /* sonar position and starboard unit vector (-sin psi, cos psi) at both ends */
     double ends[2][3] = {{s->n0, s->e0, s->psi0}, {s->n1, s->e1, s->psi1}};
@@ -34,8 +52,6 @@ static void footprint(verify_poly_t *p, const verify_seg_t *s, const verify_conf
         p->x[i_out] = on - sn * r_out;
         p->y[i_out] = oe + cs * r_out;
     }
-    p->h = c->prism_half_height;
-    verify_poly_finish(p);
 }
 
 int verify_cover_build(verify_cover_t *cv, const verify_series_t *s, const verify_config_t *c)
@@ -206,8 +222,9 @@ int verify_cover_overlap(verify_cover_t *cv)
                     }
                     cv->narrow_tests++;
                     if (!verify_ccd_intersect(&fa->poly, &fb->poly)) continue;
-                    double depth = 0, dir[2] = {0, 0};
+                    double depth = 0, dir[2] = {0, 0}, mdepth = -1, mdir[2];
                     if (verify_ccd_penetration(&fa->poly, &fb->poly, &depth, dir) != 0) depth = 0;
+                    if (cv->pairs_csv && verify_ccd_mpr_depth(&fa->poly, &fb->poly, &mdepth, mdir) != 0) mdepth = -1;
                     cv->seg_pairs++;
                     const verify_fp_t *f1 = pa < pb ? fa : fb, *f2 = pa < pb ? fb : fa;
                     int a = pa < pb ? pa : pb, b = pa < pb ? pb : pa;
@@ -222,9 +239,9 @@ int verify_cover_overlap(verify_cover_t *cv)
                     if (depth > pp->depth_max) pp->depth_max = depth;
                     pp->depth_sum += depth;
                     if (cv->pairs_csv)
-                        fprintf(cv->pairs_csv, "%d,%lld,%s,%d,%lld,%s,%.6f\n", a, (long long)g1->t0,
+                        fprintf(cv->pairs_csv, "%d,%lld,%s,%d,%lld,%s,%.6f,%.6f\n", a, (long long)g1->t0,
                                 f1->side < 0 ? "port" : "starboard", b, (long long)g2->t0,
-                                f2->side < 0 ? "port" : "starboard", depth);
+                                f2->side < 0 ? "port" : "starboard", depth, mdepth);
                 }
             }
         }
@@ -452,7 +469,6 @@ int verify_cover_raster(verify_cover_t *cv, const verify_config_t *c, double lat
 void verify_cover_passes_geojson(const verify_cover_t *cv, const verify_config_t *c,
                                  double lat0, double lon0, FILE *f)
 {
-    (void)c;
     fprintf(f, "{\"type\":\"FeatureCollection\",\"features\":[\n");
     int first = 1;
     for (size_t p = 0; p < cv->npass; p++) {
@@ -477,16 +493,9 @@ void verify_cover_passes_geojson(const verify_cover_t *cv, const verify_config_t
                     int k = pass == 0 ? s : nseg - s;
                     int seg = ps->seg0 + (k < nseg ? k : nseg - 1);
                     int vi = pass == 0 ? (k < nseg ? 0 : 3) : (k < nseg ? 1 : 2);
-                    /* footprints are stored in segment order, port then
-                     * starboard: binary search for the segment's first */
-                    size_t lo_i = 0, hi_i = cv->nfp;
-                    while (lo_i < hi_i) {
-                        size_t mid = (lo_i + hi_i) / 2;
-                        if (cv->fp[mid].seg < seg) lo_i = mid + 1;
-                        else hi_i = mid;
-                    }
-                    const verify_poly_t *q = &cv->fp[lo_i + (side > 0 ? 1 : 0)].poly;
-                    verify_local_to_latlon(lat0, lon0, q->x[vi], q->y[vi], &la, &lo);
+                    double qx[4], qy[4];
+                    footprint_corners(&cv->seg[seg], c, side, qx, qy);
+                    verify_local_to_latlon(lat0, lon0, qx[vi], qy[vi], &la, &lo);
                     if (!nv) { fla = la; flo = lo; }
                     fprintf(f, "%s[%.8f,%.8f]", nv ? "," : "", lo, la);
                     nv++;

@@ -358,10 +358,10 @@ static int write_coverage(const verify_report_t *R, FILE *f)
                 i + 1 < cv->npp ? "," : "");
     }
     fprintf(f, " ],\n \"overlapping_segment_pairs\": %ld,\n \"broad_phase_candidates\": %ld,\n"
-            " \"narrow_phase_tests\": %ld,\n \"raster_cell_m\": %g,\n \"covered_m2\": %.1f,\n"
+            " \"narrow_phase_tests\": %ld,\n \"mpr_yes_refused_by_gjk\": %ld,\n \"raster_cell_m\": %g,\n \"covered_m2\": %.1f,\n"
             " \"twice_or_more_m2\": %.1f,\n \"overlap_fraction\": %.6f,\n \"holiday_m2\": %.1f,\n"
             " \"holiday_polygons\": %ld,\n \"seconds\": %.3f\n}\n",
-            cv->seg_pairs, cv->broad_candidates, cv->narrow_tests, cv->cell, cv->covered_m2, cv->twice_m2,
+            cv->seg_pairs, cv->broad_candidates, cv->narrow_tests, verify_ccd_mpr_rejected, cv->cell, cv->covered_m2, cv->twice_m2,
             cv->covered_m2 > 0 ? cv->twice_m2 / cv->covered_m2 : 0.0, cv->holiday_m2, cv->holiday_polys,
             R->coverage_s);
     return ferror(f) ? -1 : 0;
