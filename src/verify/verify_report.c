@@ -67,6 +67,7 @@ void verify_report_compute(verify_report_t *R)
             const verify_object_t *b = &R->obj[o];
             if (b->pair_a < 0) continue;
             const verify_obs_t *A = &R->po[b->pair_a].obs[s], *B = &R->po[b->pair_b].obs[s];
+            if (!A->ok || !B->ok) continue;
             double dn = B->n - A->n, de = B->e - A->e;
             double C[3] = {A->C[0] + B->C[0], A->C[1] + B->C[1], A->C[2] + B->C[2]};
             double sn = sqrt(C[0]), se = sqrt(C[2]);
@@ -149,6 +150,12 @@ static void table(const verify_report_t *R, FILE *f, int md, int sol_b)
         for (int k = 0; k < 2; k++) {
             int s = k == 0 ? SOL_RAW : sol_b;
             const verify_obs_t *A = &R->po[b->pair_a].obs[s], *B = &R->po[b->pair_b].obs[s];
+            if (!A->ok || !B->ok) {
+                snprintf(c[2 * k], sizeof c[0], "-");
+                snprintf(c[2 * k + 1], sizeof c[0], "-");
+                sg[2 * k] = sg[2 * k + 1] = NAN;
+                continue;
+            }
             double sn = sqrt(A->C[0] + B->C[0]), se = sqrt(A->C[2] + B->C[2]);
             cell(c[2 * k], sizeof c[0], B->n - A->n, sn, r, md);
             cell(c[2 * k + 1], sizeof c[0], B->e - A->e, se, r, md);
@@ -265,9 +272,14 @@ static int write_json(const verify_report_t *R, FILE *f)
         const verify_object_t *b = &R->obj[o];
         double la = NAN, lo = NAN;
         if (isfinite(b->n)) verify_local_to_latlon(R->lat0, R->lon0, b->n, b->e, &la, &lo);
-        fprintf(f, "  {\"id\": \"%s\", \"automatic_id\": %s, \"north_m\": %.4f, \"east_m\": %.4f, "
-                "\"latitude_deg\": %.9f, \"longitude_deg\": %.9f,\n   \"observations\": [", b->id,
-                b->auto_id ? "true" : "false", b->n, b->e, la, lo);
+        if (isfinite(b->n))
+            fprintf(f, "  {\"id\": \"%s\", \"automatic_id\": %s, \"north_m\": %.4f, \"east_m\": %.4f, "
+                    "\"latitude_deg\": %.9f, \"longitude_deg\": %.9f,\n   \"observations\": [", b->id,
+                    b->auto_id ? "true" : "false", b->n, b->e, la, lo);
+        else
+            fprintf(f, "  {\"id\": \"%s\", \"automatic_id\": %s, \"north_m\": null, \"east_m\": null, "
+                    "\"latitude_deg\": null, \"longitude_deg\": null,\n   \"observations\": [", b->id,
+                    b->auto_id ? "true" : "false");
         for (int k = 0; k < b->nobs; k++) {
             const verify_pickobs_t *p = &R->po[b->obs[k]];
             fprintf(f, "%s\n    {\"line\": %d, \"utime\": %lld, \"pass\": %d, \"side\": \"%s\", \"label\": \"%s\"",
@@ -301,13 +313,17 @@ static int write_json(const verify_report_t *R, FILE *f)
                 cos(A->obs[R->best_sol].psi - B->obs[R->best_sol].psi) < 0 ? "true" : "false");
         for (int s = 0; s < SOL_N; s++) {
             const verify_obs_t *a = &A->obs[s], *bb = &B->obs[s];
+            if (!a->ok || !bb->ok) {
+                fprintf(f, ",\n    \"%s\": null", verify_sol_name[s]);
+                continue;
+            }
             double dn = bb->n - a->n, de = bb->e - a->e;
             double C[3] = {a->C[0] + bb->C[0], a->C[1] + bb->C[1], a->C[2] + bb->C[2]};
             double sn = sqrt(C[0]), se = sqrt(C[2]), R2 = sqrt(C[0] + C[2]);
             fprintf(f, ",\n    \"%s\": {\"offset_north_m\": %.4f, \"offset_east_m\": %.4f, \"sigma_north_m\": %.4f, "
                     "\"sigma_east_m\": %.4f, \"cov_m2\": [%.6g, %.6g, %.6g], \"below_resolution_north\": %s, "
                     "\"below_resolution_east\": %s, \"exceeds_north\": %s, \"exceeds_east\": %s, "
-                    "\"magnitude_m\": %.4f, \"radius_m\": %.4f, \"p_within_radius\": %.6f}",
+                    "\"magnitude_m\": %.4f, \"radius_m\": %.4f, \"p_within_radius\": %.12f}",
                     verify_sol_name[s], dn, de, sn, se, C[0], C[1], C[2], fabs(dn) < r ? "true" : "false",
                     fabs(de) < r ? "true" : "false", fabs(dn) > sn ? "true" : "false",
                     fabs(de) > se ? "true" : "false", hypot(dn, de), R2, verify_p_within_radius(C, R2));
@@ -333,7 +349,9 @@ static int write_json(const verify_report_t *R, FILE *f)
                     S->truth_rms_e, S->truth_pred_n, S->truth_pred_e);
         fprintf(f, "}%s\n", s + 1 < SOL_N ? "," : "");
     }
-    fprintf(f, " },\n \"improvement_raw_over_%s\": %.4f\n}\n", verify_sol_name[R->best_sol], R->improvement);
+    fprintf(f, " },\n \"improvement_raw_over_%s\": ", verify_sol_name[R->best_sol]);
+    if (isfinite(R->improvement)) fprintf(f, "%.4f\n}\n", R->improvement);
+    else fprintf(f, "null\n}\n");
     return ferror(f) ? -1 : 0;
 }
 

@@ -15,7 +15,9 @@
  *   30 minutes or more, passing the object from opposite directions"):
  *   among the object's observations, the pairs at least min_separation
  *   apart; opposite headings (cos of the difference < 0) first, then the
- *   earliest first observation, then the earliest second.
+ *   earliest first observation, then the earliest second.  A pair needs
+ *   the best solution at both picks; a solution missing at either pick
+ *   (no fixes then, say) leaves that solution's columns of the pair empty.
  */
 #include "verify.h"
 
@@ -266,9 +268,7 @@ verify_object_t *verify_objects(verify_pickobs_t *po, size_t npo, const verify_c
             for (int y = x + 1; y < b->nobs; y++) {
                 const verify_pickobs_t *p = &po[b->obs[x]], *q = &po[b->obs[y]];
                 if ((double)(q->pick.utime - p->pick.utime) * 1e-6 < c->min_separation) continue;
-                int all = 1;
-                for (int s = 0; s < SOL_N; s++) all &= p->obs[s].ok && q->obs[s].ok;
-                if (!all) continue;
+                if (!p->obs[best_sol].ok || !q->obs[best_sol].ok) continue;
                 int opp = cos(p->obs[best_sol].psi - q->obs[best_sol].psi) < 0;
                 if (opp > best_opp) { best_opp = opp; best_a = x; best_b = y; }
             }
@@ -278,7 +278,7 @@ verify_object_t *verify_objects(verify_pickobs_t *po, size_t npo, const verify_c
         } else if (b->nobs < 2) {
             b->unpaired = "observed once";
         } else {
-            b->unpaired = "no two observations far enough apart in time (with every solution)";
+            b->unpaired = "no two observations far enough apart in time";
         }
     }
     *nobj = n;

@@ -1,5 +1,8 @@
-"""aidnav.sim: the mission simulator (aidnav-sim: cli.py) and the raw-dump writer
-(dumps.py: the simulated sensors as a CAN dump and serial telegrams).
+"""aidnav.sim: the mission simulator (aidnav-sim: cli.py), the raw-dump writer
+(dumps.py: the simulated sensors as a CAN dump and serial telegrams) and the
+seabed objects with their sidescan picks (objects.py, --objects: works from
+the NAV_TRUTH of the written log, for aidnav-verify; imports aidnav.lcmio,
+the LCM types and numpy only).
 
 core.py is the *test* of the C filter: trajectory, earth rate and sensor error
 models are written from DESIGN.md and docs/MODEL.md on their own, so nothing
