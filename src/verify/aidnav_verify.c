@@ -191,7 +191,12 @@ int main(int argc, char **argv)
 
     /* ---- passes and footprints */
     verify_cover_t cv;
-    if (verify_cover_build(&cv, best, &c)) {
+    struct timespec cbuild0, cbuild1;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &cbuild0);
+    int built = verify_cover_build(&cv, best, &c);
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &cbuild1);
+    R.cpu_build_s = (double)(cbuild1.tv_sec - cbuild0.tv_sec) + 1e-9 * (double)(cbuild1.tv_nsec - cbuild0.tv_nsec);
+    if (built) {
         fprintf(stderr, "aidnav-verify: %s: the %s track is too short for coverage\n", argv[optind],
                 verify_sol_name[best_sol]);
         return 1;
@@ -256,14 +261,18 @@ int main(int argc, char **argv)
     char path[4200];
     FILE *pairs = NULL;
     if (!no_cov) {
-        struct timespec t0, t1;
+        struct timespec t0, t1, c0, c1, ca, cb;
         clock_gettime(CLOCK_MONOTONIC, &t0);
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c0);
+#define CPU_S(a, b) ((double)((b).tv_sec - (a).tv_sec) + 1e-9 * (double)((b).tv_nsec - (a).tv_nsec))
         pairs = open_out(out, "overlap_pairs.csv", path, sizeof path);
         if (!pairs) return 1;
         fprintf(pairs, "pass_a,utime_a,side_a,pass_b,utime_b,side_b,penetration_m,mpr_depth_m\n");
         cv.pairs_csv = pairs;
         if (verify_cover_overlap(&cv)) { fprintf(stderr, "aidnav-verify: out of memory\n"); return 1; }
         fclose(pairs);
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ca);
+        R.cpu_overlap_s = CPU_S(c0, ca);
         FILE *og = open_out(out, "overlap.geojson", path, sizeof path);
         FILE *hg = og ? open_out(out, "holidays.geojson", path, sizeof path) : NULL;
         if (!og || !hg) return 1;
@@ -273,11 +282,15 @@ int main(int argc, char **argv)
         }
         fclose(og);
         fclose(hg);
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &cb);
+        R.cpu_raster_s = CPU_S(ca, cb);
         FILE *pg = open_out(out, "passes.geojson", path, sizeof path);
         if (!pg) return 1;
         verify_cover_passes_geojson(&cv, &c, R.lat0, R.lon0, pg);
         fclose(pg);
         clock_gettime(CLOCK_MONOTONIC, &t1);
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c1);
+        R.cpu_coverage_s = CPU_S(c0, c1) + R.cpu_build_s;
         R.coverage_s = (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
         R.coverage_done = 1;
     }

@@ -378,10 +378,11 @@ static int write_coverage(const verify_report_t *R, FILE *f)
     fprintf(f, " ],\n \"overlapping_segment_pairs\": %ld,\n \"broad_phase_candidates\": %ld,\n"
             " \"narrow_phase_tests\": %ld,\n \"mpr_yes_refused_by_gjk\": %ld,\n \"raster_cell_m\": %g,\n \"covered_m2\": %.1f,\n"
             " \"twice_or_more_m2\": %.1f,\n \"overlap_fraction\": %.6f,\n \"holiday_m2\": %.1f,\n"
-            " \"holiday_polygons\": %ld,\n \"seconds\": %.3f\n}\n",
+            " \"holiday_polygons\": %ld,\n \"seconds\": %.3f,\n \"cpu_seconds\": {\"total\": %.3f, \"segments_footprints_grid\": %.3f, "
+            "\"overlap_pairs\": %.3f, \"raster_geojson\": %.3f}\n}\n",
             cv->seg_pairs, cv->broad_candidates, cv->narrow_tests, verify_ccd_mpr_rejected, cv->cell, cv->covered_m2, cv->twice_m2,
             cv->covered_m2 > 0 ? cv->twice_m2 / cv->covered_m2 : 0.0, cv->holiday_m2, cv->holiday_polys,
-            R->coverage_s);
+            R->coverage_s, R->cpu_coverage_s, R->cpu_build_s, R->cpu_overlap_s, R->cpu_raster_s);
     return ferror(f) ? -1 : 0;
 }
 

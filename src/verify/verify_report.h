@@ -39,7 +39,8 @@ typedef struct {
     verify_truth_t *truth; long ntruth, truth_bad;
     verify_cover_t *cv;
     int coverage_done;
-    double coverage_s;
+    double coverage_s;            /* wall time of overlap + raster + GeoJSON */
+    double cpu_build_s, cpu_overlap_s, cpu_raster_s, cpu_coverage_s; /* CPU time (process) */
     verify_solstats_t st[SOL_N];
     double improvement;           /* raw average / smoothed average (N and E averaged) */
 } verify_report_t;
