@@ -105,8 +105,8 @@ int verify_ccd_intersect(const verify_poly_t *a, const verify_poly_t *b)
     ccd_t ccd;
     setup(&ccd);
     if (!ccdMPRIntersect(a, b, &ccd)) return 0;
-    /* MPR said yes: confirmed by GJK (MPR alone gave false positives at
-     * 5-10 cm separations on thin footprints, 2 of 20 000 random pairs) */
+    /* MPR said yes: confirmed by GJK (verify_ccd.h: MPR gave false
+     * positives at 5-10 cm on raw vertex sets; a guard) */
     if (ccdGJKIntersect(a, b, &ccd)) return 1;
     verify_ccd_mpr_rejected++;
     return 0;

@@ -10,9 +10,13 @@
  *
  * Measured against shapely on 20 000 random footprint/box pairs (the test
  * tests/python/test_verify.py repeats it):
- *  - ccdMPRIntersect alone: 2 false positives (footprints 5-10 cm apart);
- *    ccdGJKIntersect: none.  verify_ccd_intersect takes MPR's answer and
- *    confirms a yes with GJK (the count of MPR's rejected yeses is kept).
+ *  - ccdMPRIntersect: 2 false positives in 20 000 (footprints 5-10 cm
+ *    apart) when a footprint reached it as its raw, not always convex,
+ *    vertex set (centre: the mean of all vertices); none in 60 000 since
+ *    the polygons are reduced to their convex hull (verify_poly_finish).
+ *    ccdGJKIntersect: none either way.  verify_ccd_intersect takes MPR's
+ *    answer and confirms a yes with GJK, as a guard (the count of refused
+ *    yeses is kept and reported).
  *  - ccdMPRPenetration's depth equals the minimum translation distance in
  *    only 67 % of the intersecting pairs (EPA: 53 %): MPR reports the
  *    distance to the portal its ray from the centres reaches, which for a

@@ -141,6 +141,22 @@ def test_libccd_agrees_with_shapely_on_random_and_near_touching_pairs():
           f"in {mpr_exact} of {hits} intersecting pairs")
 
 
+# Two pairs on which ccdMPRIntersect said "intersect" although the footprints
+# are 5 and 10 cm apart (found by the random exploration, 20 000 pairs, when
+# the footprints reached libccd as their raw vertex sets with the mean of all
+# vertices as the centre; with the convex hull's vertices MPR answers them
+# right, and GJK confirms every yes as a guard).
+MPR_FALSE_POSITIVES = [([(92.60556062682986, 62.54453769892211), (72.24771755973653, 60.87609115161182), (72.29270094414247, 60.33363563995259), (92.66002312353157, 61.882078556754976)], [(56.2793622394819, 59.083860286353406), (128.754838459722, 75.11842141130856), (99.93872746550312, 95.7773144827003), (75.11512384959947, 61.31208349237892)]), ([(-23.696286285810793, 160.04589835080608), (23.516583134348217, 161.82627472343214), (23.379916361689002, 165.39289388701928), (-23.84716961400813, 164.04118047164525)], [(21.034608328072082, 154.0028970629969), (-28.465608684409812, 149.35768182747682), (8.082803535026198, 161.19452921106233), (-40.68319661962497, 141.74237972776547)])]
+
+
+def test_mpr_false_positives_are_refused():
+    got, mpr_rejected = _ccd(MPR_FALSE_POSITIVES)
+    for (a, b), g in zip(MPR_FALSE_POSITIVES, got):
+        assert MultiPoint(a).convex_hull.distance(MultiPoint(b).convex_hull) > 0.04
+        assert g[0] == 0
+    print(f"MPR yes refused by GJK: {mpr_rejected}")
+
+
 # --------------------------------------------------------------------------
 # synthetic logs: closed forms
 # --------------------------------------------------------------------------
