@@ -489,3 +489,56 @@ def test_figure_draws_objects_and_coverage(short_survey, tmp_path):
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20000
     p = run("aidnav-verify-figure", out, "--solutions", "raw,bogus", check=False)
     assert p.returncode == 2
+
+
+def test_holidays_between_lines_when_the_swath_is_too_narrow(short_survey, tmp_path):
+    """Lines 100 m apart, swath cut to 45 m a side: a 10 m holiday between every
+    pair of adjacent lines, midway; with the 110 m swath: none there."""
+    d = short_survey
+    cfg = tmp_path / "narrow.ini"
+    cfg.write_text("[sonar]\nmax_range_m = 45\n")
+    res = {}
+    for name, extra in (("narrow", ["--config", cfg]), ("full", [])):
+        out = tmp_path / name
+        out.mkdir()
+        run("aidnav-verify", d / "nav.lcmlog", d / "m.lcmlog", "--picks", d / "picks.csv", "--out", out, "--quiet",
+            *extra)
+        res[name] = (json.loads((out / "coverage.json").read_text()), json.loads((out / "holidays.geojson").read_text()))
+    cov, hol = res["narrow"]
+    lines = [p for p in cov["passes"] if p["length_m"] > 1400]
+    # adjacent lines actually run (north positions of the lines, from the truth's plan: 100 m apart)
+    truth = simobjects.read_truth(str(d / "m.lcmlog"))
+    straight = simobjects.straight_mask((truth["utime"] - truth["utime"][0]) * 1e-6, truth["heading_rad"])
+    straight &= np.abs(np.cos(truth["heading_rad"])) < 0.05       # east-west lines, not the transits
+    norths = sorted({int(round(n / 100.0)) for n in truth["north_m"][straight]
+                     if abs(n / 100.0 - round(n / 100.0)) < 0.1})
+    adjacent = sum(1 for a, b in zip(norths, norths[1:]) if b == a + 1)
+    assert len(lines) >= 4 and adjacent >= 1
+    expected = adjacent * 10.0 * 1500.0
+    # holiday area by where it lies: midway between two lines (north 45..55 m
+    # past a line: the gap of the narrow swaths) or at a line's nadir gap
+    # (+-5 m, min_range_m: uncovered when no neighbour reaches it); elsewhere only
+    # short pieces at the line ends
+    def by_place(features):
+        mid_area = nadir_area = 0.0
+        for f in features:
+            n0, n1 = f["properties"]["north_m"]
+            e0, e1 = f["properties"]["east_m"]
+            area = (n1 - n0) * (e1 - e0)
+            m = ((n0 + n1) / 2) % 100.0
+            if 38.0 <= m <= 62.0:
+                mid_area += area
+            elif m <= 12.0 or m >= 88.0:           # the frame origin is the first fix (a few m off)
+                nadir_area += area
+            else:
+                # elsewhere only the ragged ends of lines (turns are not passes)
+                assert e1 - e0 < 200.0 and (e0 < 200.0 or e1 > 1300.0), f["properties"]
+        return mid_area, nadir_area
+
+    mid_area, nadir_area = by_place(hol["features"])
+    assert 0.7 * expected <= mid_area <= 1.3 * expected, (mid_area, expected)
+    assert nadir_area <= 1.3 * len(lines) * 10.0 * 1500.0
+    full, full_hol = res["full"]
+    full_mid, _ = by_place(full_hol["features"])
+    assert full_mid < 0.05 * expected          # the 110 m swaths close the gaps between lines
+    assert full["overlap_fraction"] > cov["overlap_fraction"]
