@@ -240,6 +240,24 @@ void verify_report_summary(const verify_report_t *R, FILE *f)
                 R->coverage_s);
 }
 
+/* JSON string contents of s (quotes, backslashes and control characters
+ * escaped); one of four rotating buffers, enough for one fprintf. */
+static const char *js(const char *s)
+{
+    static char buf[4][4200];
+    static int k;
+    char *o = buf[k = (k + 1) % 4], *end = o + sizeof buf[0] - 8;
+    char *q = o;
+    for (; *s && q < end; s++) {
+        unsigned char ch = (unsigned char)*s;
+        if (ch == '"' || ch == '\\') { *q++ = '\\'; *q++ = (char)ch; }
+        else if (ch < 0x20) q += sprintf(q, "\\u%04x", ch);
+        else *q++ = (char)ch;
+    }
+    *q = '\0';
+    return o;
+}
+
 static void json_obs(FILE *f, const verify_obs_t *o, double lat0, double lon0)
 {
     double la, lo;
@@ -252,8 +270,8 @@ static void json_obs(FILE *f, const verify_obs_t *o, double lat0, double lon0)
 static int write_json(const verify_report_t *R, FILE *f)
 {
     double r = R->cfg->resolution;
-    fprintf(f, "{\n \"tool\": \"aidnav-verify\",\n \"nav\": \"%s\",\n \"picks\": \"%s\",\n", R->nav_path,
-            R->picks_path);
+    fprintf(f, "{\n \"tool\": \"aidnav-verify\",\n \"nav\": \"%s\",\n \"picks\": \"%s\",\n", js(R->nav_path),
+            js(R->picks_path));
     fprintf(f, " \"origin\": {\"latitude_deg\": %.9f, \"longitude_deg\": %.9f},\n", R->lat0, R->lon0);
     fprintf(f, " \"min_separation_s\": %g,\n \"resolution_m\": %g,\n \"heading_sigma_override_deg\": %g,\n",
             R->cfg->min_separation, r, R->cfg->heading_sigma / DEG);
@@ -274,17 +292,17 @@ static int write_json(const verify_report_t *R, FILE *f)
         if (isfinite(b->n)) verify_local_to_latlon(R->lat0, R->lon0, b->n, b->e, &la, &lo);
         if (isfinite(b->n))
             fprintf(f, "  {\"id\": \"%s\", \"automatic_id\": %s, \"north_m\": %.4f, \"east_m\": %.4f, "
-                    "\"latitude_deg\": %.9f, \"longitude_deg\": %.9f,\n   \"observations\": [", b->id,
+                    "\"latitude_deg\": %.9f, \"longitude_deg\": %.9f,\n   \"observations\": [", js(b->id),
                     b->auto_id ? "true" : "false", b->n, b->e, la, lo);
         else
             fprintf(f, "  {\"id\": \"%s\", \"automatic_id\": %s, \"north_m\": null, \"east_m\": null, "
-                    "\"latitude_deg\": null, \"longitude_deg\": null,\n   \"observations\": [", b->id,
+                    "\"latitude_deg\": null, \"longitude_deg\": null,\n   \"observations\": [", js(b->id),
                     b->auto_id ? "true" : "false");
         for (int k = 0; k < b->nobs; k++) {
             const verify_pickobs_t *p = &R->po[b->obs[k]];
             fprintf(f, "%s\n    {\"line\": %d, \"utime\": %lld, \"pass\": %d, \"side\": \"%s\", \"label\": \"%s\"",
                     k ? "," : "", p->pick.line, (long long)p->pick.utime, p->pass,
-                    p->pick.side < 0 ? "port" : "starboard", p->pick.id);
+                    p->pick.side < 0 ? "port" : "starboard", js(p->pick.id));
             for (int s = 0; s < SOL_N; s++) {
                 fprintf(f, ", \"%s\": ", verify_sol_name[s]);
                 if (p->obs[s].ok) json_obs(f, &p->obs[s], R->lat0, R->lon0);

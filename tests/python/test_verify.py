@@ -542,3 +542,17 @@ def test_holidays_between_lines_when_the_swath_is_too_narrow(short_survey, tmp_p
     full_mid, _ = by_place(full_hol["features"])
     assert full_mid < 0.05 * expected          # the 110 m swaths close the gaps between lines
     assert full["overlap_fraction"] > cov["overlap_fraction"]
+
+
+def test_object_ids_with_quotes_and_backslashes_stay_valid_json(tmp_path):
+    nav = tmp_path / "nav.lcmlog"
+    _write_nav(nav, _straight_nav(tmp_path, 0.0, 4000))
+    picks = tmp_path / "p.csv"
+    name = 'rock"A\\1\t'
+    picks.write_text("object_id,utime,side,slant_range_m,altitude_m,along_m\n"
+                     f"{name},{T0 + 100_000_000},port,50,30,0\n{name},{T0 + 3000_000_000},port,50,30,0\n")
+    out = tmp_path / "o"
+    out.mkdir()
+    run("aidnav-verify", nav, nav, "--picks", picks, "--out", out, "--quiet", "--no-coverage", check=False)
+    j = json.loads((out / "table3.json").read_text())
+    assert j["objects"][0]["id"] == name.strip()
