@@ -436,9 +436,9 @@ def test_survey7_smoothed_average_offset_at_least_2x_below_raw(survey7):
     pytest.param("raw", marks=pytest.mark.xfail(strict=True, reason=(
         "seed 7 draws raw offsets small: pooled RMS ratio 0.734 (north 0.81, east 0.69), while the "
         "per-observation raw errors against truth match the model (fixes 2.5 m, compass 2.16 deg "
-        "measured vs 2.6 m, 2.24 deg modelled); seeds 1-6, 8, 9 give 1.06 0.95 1.12 1.24 1.20 0.90 "
-        "0.99 0.96 (mean of the nine 1.02): a fluctuation of this seed, not a model error "
-        "(issue 12's band was set before any run; the lead decides)"))),
+        "measured vs 2.6 m, 2.24 deg modelled); over seeds 1-20 the ratio is 0.73-1.24, mean 1.00 "
+        "(seed 7 the lowest): a fluctuation of this seed, not a model error "
+        "(issue 12's band was set before any run; the lead decides; docs/VERIFY.md)"))),
     "smoothed"])
 def test_survey7_rms_offsets_against_their_sigma(survey7, sol):
     """RMS of the observed offsets within 0.75-1.33x their theoretical sigma
