@@ -19,7 +19,11 @@
 #include "aidnav_store_mem.h"
 #include "testmission.h"
 
+/* The M7 build (24 MB of RAM) sets -DMAXREC=16001: the longest run here
+ * is the paper run, 16 001 records. */
+#ifndef MAXREC
 #define MAXREC 40000
+#endif
 static uint8_t BUF[(size_t)AIDNAV_RECORD_SIZE * MAXREC];
 static aidnav_t NAV;
 static aidnav_solution_t FILT[MAXREC], SMOO[MAXREC];
