@@ -52,15 +52,45 @@ $(M7_DIR)/self-%.elf: tests/m7/selfcheck.c $(M7_RT) tests/m7/mps2-an500.ld
 	@mkdir -p $(@D)
 	$(CROSS_CC) $(M7_CFLAGS) -DM7_SELFCHECK=$(M7_SELF_$*) $< $(M7_LDFLAGS) $(M7_RT) -o $@
 
+# Bit-identity (docs/ONBOARD.md): the same program (tests/m7/ident.c) on the
+# M7 and on the host, the host's core built with its own CORE_CFLAGS but the
+# stated FP contract (-ffp-contract=off instead of fast), on samples the host
+# writes (tests/m7/ident_gen.c); tests/m7/ident_compare.py compares.
+M7_IDENT := $(M7_DIR)/ident
+M7_HOST_CORE_CFLAGS := $(filter-out -ffp-contract=%,$(CORE_CFLAGS)) -ffp-contract=off
+M7_IDENT_SRCS := lib/lkf.c lib/nav7.c lib/aidnav.c lib/aidnav_store_mem.c
+$(M7_DIR)/host-core/%.o: lib/%.c $(CORE_HDRS)
+	@mkdir -p $(@D)
+	$(CC) $(M7_HOST_CORE_CFLAGS) -c $< -o $@
+$(M7_DIR)/ident_gen: tests/m7/ident_gen.c tests/m7/ident_samples.h tests/testmission.h $(CORE_HDRS)
+	@mkdir -p $(@D)
+	$(CC) $(TEST_CFLAGS) -Itests -Itests/m7 $< -lm -o $@
+$(M7_DIR)/ident-host: tests/m7/ident.c tests/m7/ident_samples.h $(patsubst lib/%.c,$(M7_DIR)/host-core/%.o,$(M7_IDENT_SRCS))
+	$(CC) $(TEST_CFLAGS) -Itests/m7 $< $(patsubst lib/%.c,$(M7_DIR)/host-core/%.o,$(M7_IDENT_SRCS)) -lm -o $@
+$(M7_DIR)/obj/ident.o: tests/m7/ident.c tests/m7/ident_samples.h $(CORE_HDRS)
+	@mkdir -p $(@D)
+	$(CROSS_CC) $(M7_CFLAGS) -DIDENT_DIR='"$(M7_IDENT)"' -DIDENT_TAG='"m7"' -c $< -o $@
+$(M7_DIR)/ident.elf: $(M7_DIR)/obj/ident.o $(M7_RT) $(M7_DIR)/libaidnav-m7.a tests/m7/mps2-an500.ld
+	$(CROSS_CC) $(M7_LDFLAGS) $< $(M7_RT) $(M7_DIR)/libaidnav-m7.a -lm -o $@
+$(M7_IDENT)/.samples: $(M7_DIR)/ident_gen
+	@mkdir -p $(@D)
+	$< $(@D) && touch $@
+$(M7_IDENT)/.host: $(M7_DIR)/ident-host $(M7_IDENT)/.samples
+	$< $(@D) host && touch $@
+M7_MISSIONS := paper paths
+
 M7_TESTS := test_lkf test_nav test_lkf_fastn
 M7_SPECS := $(foreach t,$(M7_TESTS),$(t):$(M7_DIR)/$(t).elf:tests:$(M7_QEMU_TIMEOUT)) \
             $(foreach s,$(M7_SELF),self-$(word 2,$(subst :, ,$(s))):$(M7_DIR)/self-$(word 2,$(subst :, ,$(s))).elf:$(word 3,$(subst :, ,$(s))):$(if $(filter hang,$(word 3,$(subst :, ,$(s)))),5,30))
+M7_SPECS += ident:$(M7_DIR)/ident.elf:run:$(M7_QEMU_TIMEOUT)
 M7_ELFS := $(foreach s,$(M7_SPECS),$(word 2,$(subst :, ,$(s))))
 
 .PHONY: test-m7 m7-build
-m7-build: $(M7_ELFS)
+m7-build: $(M7_ELFS) $(M7_IDENT)/.host
 test-m7: deps m7-build
-	@rm -rf $(M7_DIR)/results; mkdir -p $(M7_DIR)/results
-	@bash tests/run_suite.sh test-m7 bash -c 'tests/m7/run_m7.sh $(M7_DIR)/results $(M7_SPECS); tests/m7/tally.sh $(M7_DIR)/results'
+	@rm -rf $(M7_DIR)/results $(M7_IDENT)/m7-*; mkdir -p $(M7_DIR)/results
+	@bash tests/run_suite.sh test-m7 bash -c 'tests/m7/run_m7.sh $(M7_DIR)/results $(M7_SPECS); \
+	  $(PY) tests/m7/ident_compare.py $(M7_IDENT) $(M7_DIR)/results/ident-compare.res $(M7_MISSIONS); \
+	  tests/m7/tally.sh $(M7_DIR)/results'
 TEST_SUITES += test-m7
 HELP_LINES += "make~test-m7~~~~~~~~~the~core's~C~tests,~bit-identity~and~examples/onboard-m7~on~QEMU~Cortex-M7~(mps2-an500)"

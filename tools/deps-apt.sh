@@ -7,7 +7,8 @@ pkgs=(build-essential libeigen3-dev gcc-arm-none-eabi libnewlib-arm-none-eabi
       clang libclang-rt-dev    # make fuzz: clang 14 + libFuzzer (libclang_rt.fuzzer)
       can-utils locales        # test-canserial: asc2log reads our ASC dumps (de_DE built by the test)
       openjdk-17-jdk-headless  # make lcm-java / lcm-spy: javac, jar, javap (lcm.jar comes with the lcm wheel)
-      gdal-bin)                # ogrinfo reads the GeoJSON export (tests/python/test_exports.py)
+      gdal-bin                 # ogrinfo reads the GeoJSON export (tests/python/test_exports.py)
+      qemu-system-arm)         # make test-m7 / bench-m7: the core on an emulated Cortex-M7 (mps2-an500)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -4,6 +4,8 @@
 #   EXPECT  tests     a cmocka-style program: its PASSED/FAILED counts, and
 #                     every fault, stack overflow or hang is one failure
 #                     more, named in one line (in which test it happened)
+#           run       a program that must exit 0 (one check: passed 1 or
+#                     failed 1, with the fault/overflow/hang/status named)
 #           fault | overflow | hang | fail
 #                     a harness self-check that must end that way (pass if
 #                     it does and the reason line is there)
@@ -39,6 +41,13 @@ run_one() {
         elif [ "$rc" -ne "$f" ]; then f=$((f + 1)); reason="$name: exit status $rc, but $f test(s) failed"
         elif [ "$f" -gt 0 ]; then reason="$name: $f test(s) failed: $(grep -a '^\[  FAILED  \] [^0-9]' "$log" | sed 's/^\[  FAILED  \] //' | sort -u | tr '\n' ' ')"
         fi ;;
+    esac
+  elif [ "$expect" = run ]; then
+    p=1; f=0
+    case $outcome in
+      fault|overflow) p=0; f=1; reason="$name: $fault" ;;
+      hang) p=0; f=1; reason="$name: hang: no exit within ${tmo} s" ;;
+      exit) [ "$rc" -eq 0 ] || { p=0; f=1; reason="$name: exited with status $rc: $(grep -av '^$' "$log" | tail -1)"; } ;;
     esac
   else
     local got=$outcome
