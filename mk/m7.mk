@@ -94,3 +94,44 @@ test-m7: deps m7-build
 	  tests/m7/tally.sh $(M7_DIR)/results'
 TEST_SUITES += test-m7
 HELP_LINES += "make~test-m7~~~~~~~~~the~core's~C~tests,~bit-identity~and~examples/onboard-m7~on~QEMU~Cortex-M7~(mps2-an500)"
+
+# make bench-m7: instructions per call (qemu -icount), painted stack per API
+# call, text/data/bss, for the -Os (make cross's) and an -O2 build of the core.
+$(M7_DIR)/obj/bench_m7.o: tests/m7/bench_m7.c tests/m7/ident_samples.h tests/m7/m7_board.h $(CORE_HDRS)
+	@mkdir -p $(@D)
+	$(CROSS_CC) $(M7_CFLAGS) -DIDENT_DIR='"$(M7_IDENT)"' -c $< -o $@
+$(M7_DIR)/bench_m7.elf: $(M7_DIR)/obj/bench_m7.o $(M7_RT) $(M7_DIR)/libaidnav-m7.a tests/m7/mps2-an500.ld
+	$(CROSS_CC) $(M7_LDFLAGS) $< $(M7_RT) $(M7_DIR)/libaidnav-m7.a -lm -o $@
+$(M7_DIR)/bench_m7-O2.elf: $(M7_DIR)/obj/bench_m7.o $(M7_RT) $(M7_DIR)/libaidnav-m7-O2.a tests/m7/mps2-an500.ld
+	$(CROSS_CC) $(M7_LDFLAGS) $< $(M7_RT) $(M7_DIR)/libaidnav-m7-O2.a -lm -o $@
+# the embedded part of the core only (no file backend), like make cross
+$(M7_DIR)/libaidnav-m7-cross.a: $(patsubst lib/%.c,$(M7_DIR)/core/%.o,$(CROSS_SRCS))
+	rm -f $@; arm-none-eabi-ar rcs $@ $^
+$(M7_DIR)/libaidnav-m7-cross-O2.a: $(patsubst lib/%.c,$(M7_DIR)/core-O2/%.o,$(CROSS_SRCS))
+	rm -f $@; arm-none-eabi-ar rcs $@ $^
+
+.PHONY: bench-m7
+bench-m7: deps $(M7_DIR)/bench_m7.elf $(M7_DIR)/bench_m7-O2.elf $(M7_IDENT)/.samples \
+          $(M7_DIR)/libaidnav-m7-cross.a $(M7_DIR)/libaidnav-m7-cross-O2.a
+	@mkdir -p $(M7_DIR)/su-Os $(M7_DIR)/su-O2
+	@cp $(patsubst lib/%.c,$(M7_DIR)/core/%.su,$(CROSS_SRCS)) $(M7_DIR)/su-Os/
+	@cp $(patsubst lib/%.c,$(M7_DIR)/core-O2/%.su,$(CROSS_SRCS)) $(M7_DIR)/su-O2/
+	$(PY) tests/m7/bench_m7.py --elf-os $(M7_DIR)/bench_m7.elf --elf-o2 $(M7_DIR)/bench_m7-O2.elf \
+	  --lib-os $(M7_DIR)/libaidnav-m7-cross.a --lib-o2 $(M7_DIR)/libaidnav-m7-cross-O2.a \
+	  --su-dir $(M7_DIR)/su-Os --su-dir-o2 $(M7_DIR)/su-O2 --out $(BENCH_DIR)/m7.json
+BENCHES += bench-m7
+HELP_LINES += "make~bench-m7~~~~~~~~Cortex-M7~(QEMU~-icount):~instructions~per~step/record,~painted~stack,~size:~build/bench/m7.json"
+
+# examples/onboard-m7: the integration example, built with the core's strict
+# flags by make cross and run under QEMU by test-m7 (it checks itself).
+M7_EX_SRCS := examples/onboard-m7/onboard.c examples/onboard-m7/sensors_sim.c
+M7_EX_OBJS := $(patsubst examples/onboard-m7/%.c,$(M7_DIR)/onboard-m7/%.o,$(M7_EX_SRCS))
+$(M7_DIR)/onboard-m7/%.o: examples/onboard-m7/%.c $(wildcard examples/onboard-m7/*.h) $(CORE_HDRS)
+	@mkdir -p $(@D)
+	$(CROSS_CC) $(CROSS_FLAGS) -g -Ilib -Iexamples/onboard-m7 -c $< -o $@
+$(M7_DIR)/onboard-m7.elf: $(M7_EX_OBJS) $(M7_DIR)/rt/m7_board.o $(M7_DIR)/libaidnav-m7-cross.a tests/m7/mps2-an500.ld
+	$(CROSS_CC) $(M7_LDFLAGS) -Wl,-Map=$@.map $(M7_EX_OBJS) $(M7_DIR)/rt/m7_board.o $(M7_DIR)/libaidnav-m7-cross.a -lm -o $@
+	arm-none-eabi-size $@
+cross: $(M7_DIR)/onboard-m7.elf
+M7_SPECS += onboard-m7:$(M7_DIR)/onboard-m7.elf:run:$(M7_QEMU_TIMEOUT)
+M7_ELFS += $(M7_DIR)/onboard-m7.elf

@@ -1,8 +1,8 @@
 /*
  * m7_board.c — bare-metal runtime for the Cortex-M7 (QEMU mps2-an500):
  * vector table, reset, FPU and MPU set-up, fault handlers that name the
- * fault in one line, exit status through semihosting, the dual-timer clock
- * and stack painting.  Linked with newlib + librdimon (semihosting stdio),
+ * fault in one line, exit status through semihosting, and the dual-timer
+ * clock.  Linked with newlib + librdimon (semihosting stdio),
  * -nostartfiles; the layout is tests/m7/mps2-an500.ld.
  *
  * Stacks: the program runs on the process stack (PSP, the main stack of the
@@ -111,7 +111,12 @@ __attribute__((naked)) static void fault_entry(void)
         "mrs r3, ipsr\n"
         "b m7_fault\n");
 }
-static void unexpected(void) { sh_write0("\nM7 FAULT: unexpected interrupt\n"); sh_exit(M7_EXIT_FAULT); }
+void m7_unexpected(void);
+void m7_unexpected(void) { sh_write0("\nM7 FAULT: unexpected interrupt\n"); sh_exit(M7_EXIT_FAULT); }
+/* An application defines the handlers it uses (examples/onboard-m7). */
+void SysTick_Handler(void) __attribute__((weak, alias("m7_unexpected")));
+void PendSV_Handler(void) __attribute__((weak, alias("m7_unexpected")));
+void SVC_Handler(void) __attribute__((weak, alias("m7_unexpected")));
 
 /* ---- reset ---- */
 static void __attribute__((noreturn, used)) m7_start(void)
@@ -174,12 +179,12 @@ __attribute__((section(".vectors"), used)) static const vector_t vectors[16 + 48
     fault_entry, /* BusFault */
     fault_entry, /* UsageFault */
     0, 0, 0, 0,
-    unexpected,  /* SVC */
-    unexpected,  /* DebugMon */
+    SVC_Handler,
+    m7_unexpected, /* DebugMon */
     0,
-    unexpected,  /* PendSV */
-    unexpected,  /* SysTick */
-    [16 ... 63] = unexpected,
+    PendSV_Handler,
+    SysTick_Handler,
+    [16 ... 63] = m7_unexpected,
 };
 
 /* ---- newlib shims ---- */
@@ -273,25 +278,6 @@ void m7_clock_init(void)
     clk_ratio = (double)((c - b) - (b - a)) / 200000.0;
 }
 double m7_ticks_per_insn(void) { return clk_ratio; }
-
-/* ---- stack painting ---- */
-#define PAINT 0xa5c3e17bu
-static inline uintptr_t cur_sp(void) { uintptr_t sp; __asm__ volatile("mov %0, sp" : "=r"(sp)); return sp; }
-__attribute__((noinline)) uintptr_t m7_stack_paint(void)
-{
-    const uintptr_t sp = cur_sp();
-    volatile uint32_t *p = (volatile uint32_t *)(uintptr_t)__m7_stack_limit;
-    /* below this function's own frame */
-    while ((uintptr_t)p < sp) *p++ = PAINT;   /* a leaf: no frame of its own */
-    return sp;
-}
-size_t m7_stack_used(uintptr_t sp0)
-{
-    const uint32_t *p = (const uint32_t *)(uintptr_t)__m7_stack_limit;
-    while ((uintptr_t)p < sp0 && *p == PAINT) p++;
-    return (size_t)(sp0 - (uintptr_t)p);
-}
-size_t m7_stack_size(void) { return (size_t)((char *)__m7_stack_top - (char *)__m7_stack_limit); }
 
 /* -nostartfiles: newlib's __libc_init_array calls these (crti.o's). */
 void _init(void);

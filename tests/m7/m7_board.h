@@ -1,7 +1,7 @@
 /*
  * m7_board.h — the bare-metal runtime of the Cortex-M7 builds (QEMU
  * mps2-an500, newlib + rdimon semihosting): startup, fault reporting, the
- * MPU stack guard, the exit status, an instruction clock and stack painting.
+ * MPU stack guard, the exit status and an instruction clock.
  * See docs/ONBOARD.md.
  */
 #ifndef AIDNAV_M7_BOARD_H
@@ -26,13 +26,5 @@ void m7_exit(int status) __attribute__((noreturn));
 void m7_clock_init(void);
 uint64_t m7_clock(void);
 double m7_ticks_per_insn(void);
-
-/* Stack painting: m7_stack_paint() fills the unused main stack below the
- * caller's frame with a pattern; m7_stack_used(sp0) after a call returns the
- * deepest byte below sp0 (the sp at the paint) that was written. */
-uintptr_t m7_stack_paint(void);
-size_t m7_stack_used(uintptr_t sp0);
-/* Size of the main stack and its guard (from the linker script). */
-size_t m7_stack_size(void);
 
 #endif
