@@ -12,6 +12,7 @@ M7_CFLAGS := -std=c11 -O1 -g $(M7_ARCH) -ffunction-sections -fdata-sections -Wal
              -Itests/m7/include -Itests/m7 -Ilib -Itests
 M7_LDFLAGS := $(M7_ARCH) --specs=rdimon.specs -nostartfiles -T tests/m7/mps2-an500.ld -Wl,--gc-sections
 M7_RT     := $(M7_DIR)/rt/m7_board.o $(M7_DIR)/rt/cmocka_m7.o
+# seconds of QEMU CPU time per program (a hang is detected after this)
 M7_QEMU_TIMEOUT ?= 600
 
 $(M7_DIR)/core/%.o: lib/%.c $(CORE_HDRS)
@@ -34,7 +35,7 @@ $(M7_DIR)/lkf_generic.o: lib/lkf.c $(CORE_HDRS)
 	@mkdir -p $(@D)
 	$(CROSS_CC) $(M7_CORE_FLAGS) -DLKF_FAST_N=0 -c $< -o $@.tmp.o
 	arm-none-eabi-objcopy $$(arm-none-eabi-nm --defined-only -g $@.tmp.o | awk '{printf " --redefine-sym %s=gen_%s", $$3, $$3}') $@.tmp.o $@
-	@rm -f $@.tmp.o $(M7_DIR)/lkf_generic.su
+	@rm -f $@.tmp.o $@.tmp.su
 
 # The three C test programs of the core, unchanged, against the cmocka shim.
 $(M7_DIR)/test_lkf.elf $(M7_DIR)/test_nav.elf: $(M7_DIR)/%.elf: $(M7_DIR)/obj/%.o $(M7_RT) $(M7_DIR)/libaidnav-m7.a tests/m7/mps2-an500.ld
