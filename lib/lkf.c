@@ -680,61 +680,14 @@ lkf_status_t lkf_innovation(const lkf_t *kf, int m, const lkf_row_t *H,
  * sequential scalar updates with r = 1 give exactly the joint update
  * (Bierman ch. II).  A diagonal R needs no whitening.
  */
-/* Whitening of a correlated R (the rows of L^-1 H, L^-1 z, L^-1 d).  When
- * optimising for size (the embedded build) in a frame of its own, so that L
- * and the dense rows are not on the stack while the updates run: -504 B at
- * the deepest point of aidnav_fix on a Cortex-M7 (issue 14).  Elsewhere
- * forced inline, so the host build's code is the code it was. */
-#if defined(__GNUC__) && defined(__OPTIMIZE_SIZE__)
-__attribute__((noinline)) static
-#elif defined(__GNUC__)
-static inline __attribute__((always_inline))
-#else
-static
-#endif
-lkf_status_t whiten(int m, int n, const lkf_row_t *H, const double *z, const double *d,
-                           const double *R, lkf_row_t *Hw, double *zw, double *dw, double *rw)
-{
-    double L[LKF_NMAX][LKF_NMAX];
-    int i, j, k;
-    for (i = 0; i < m; i++)
-        for (j = 0; j < m; j++) L[i][j] = R[i * m + j];
-    if (lkf_cholesky(L, m) != LKF_OK) return LKF_E_NOT_PD;
-    /* Rows of L^-1 H as combinations of the rows of H: forward
-     * substitution on dense rows, then back to sparse form. */
-    for (i = 0; i < m; i++) {
-        double dense[LKF_NMAX] = {0};
-        double zi = z[i], di = d ? d[i] : 0.0;
-        for (k = 0; k < H[i].nnz; k++) dense[H[i].idx[k]] += H[i].val[k];
-        for (k = 0; k < i; k++) {
-            int e;
-            zi -= L[i][k] * zw[k];
-            di -= L[i][k] * dw[k];
-            for (e = 0; e < Hw[k].nnz; e++)
-                dense[Hw[k].idx[e]] -= L[i][k] * Hw[k].val[e];
-        }
-        Hw[i].nnz = 0;
-        for (j = 0; j < n; j++)
-            if (dense[j] != 0.0) {
-                Hw[i].idx[Hw[i].nnz] = (uint8_t)j;
-                Hw[i].val[Hw[i].nnz] = dense[j] / L[i][i];
-                Hw[i].nnz++;
-            }
-        zw[i] = zi / L[i][i];
-        dw[i] = di / L[i][i];
-        rw[i] = 1.0;
-        if (Hw[i].nnz == 0) return LKF_E_ARG;
-    }
-    return LKF_OK;
-}
-
 lkf_status_t lkf_update(lkf_t *kf, int m, const lkf_row_t *H, const double *z,
                         const double *d, const double *R)
 {
+    double L[LKF_NMAX][LKF_NMAX];
     double zw[LKF_MMAX], dw[LKF_MMAX], rw[LKF_MMAX];
     lkf_row_t Hw[LKF_MMAX];
     lkf_t trial;
-    int i, j, diag = 1;
+    int i, j, k, diag = 1;
     if (!kf || !H || !z || !R || m < 1 || m > LKF_MMAX) return LKF_E_ARG;
     for (i = 0; i < m; i++) {
         if (!row_ok(&H[i], kf->n)) return LKF_E_ARG;
@@ -753,8 +706,34 @@ lkf_status_t lkf_update(lkf_t *kf, int m, const lkf_row_t *H, const double *z,
             rw[i] = R[i * m + i];
         }
     } else {
-        lkf_status_t st = whiten(m, kf->n, H, z, d, R, Hw, zw, dw, rw);
-        if (st != LKF_OK) return st;
+        for (i = 0; i < m; i++)
+            for (j = 0; j < m; j++) L[i][j] = R[i * m + j];
+        if (lkf_cholesky(L, m) != LKF_OK) return LKF_E_NOT_PD;
+        /* Rows of L^-1 H as combinations of the rows of H: forward
+         * substitution on dense rows, then back to sparse form. */
+        for (i = 0; i < m; i++) {
+            double dense[LKF_NMAX] = {0};
+            double zi = z[i], di = d ? d[i] : 0.0;
+            for (k = 0; k < H[i].nnz; k++) dense[H[i].idx[k]] += H[i].val[k];
+            for (k = 0; k < i; k++) {
+                int e;
+                zi -= L[i][k] * zw[k];
+                di -= L[i][k] * dw[k];
+                for (e = 0; e < Hw[k].nnz; e++)
+                    dense[Hw[k].idx[e]] -= L[i][k] * Hw[k].val[e];
+            }
+            Hw[i].nnz = 0;
+            for (j = 0; j < kf->n; j++)
+                if (dense[j] != 0.0) {
+                    Hw[i].idx[Hw[i].nnz] = (uint8_t)j;
+                    Hw[i].val[Hw[i].nnz] = dense[j] / L[i][i];
+                    Hw[i].nnz++;
+                }
+            zw[i] = zi / L[i][i];
+            dw[i] = di / L[i][i];
+            rw[i] = 1.0;
+            if (Hw[i].nnz == 0) return LKF_E_ARG;
+        }
     }
     /* All-or-nothing: run the sequence on a copy, commit on success. */
     trial = *kf;
