@@ -135,4 +135,4 @@ $(M7_DIR)/onboard-m7.elf: $(M7_EX_OBJS) $(M7_DIR)/rt/m7_board.o $(M7_DIR)/libaid
 	arm-none-eabi-size $@
 cross: $(M7_DIR)/onboard-m7.elf
 M7_SPECS += onboard-m7:$(M7_DIR)/onboard-m7.elf:run:$(M7_QEMU_TIMEOUT)
-M7_ELFS += $(M7_DIR)/onboard-m7.elf
+m7-build: $(M7_DIR)/onboard-m7.elf

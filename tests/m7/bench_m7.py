@@ -36,9 +36,8 @@ def sizes(lib):
     rows = {}
     for line in p.stdout.splitlines()[1:]:
         f = line.split()
-        name = f[5].split("(")[0] if "(" in f[5] else f[5]
-        name = re.sub(r".*\(ex (.*)\)", r"\1", line).strip() if "(TOTALS)" in line else Path(f[5].split()[0]).name
-        rows["total" if "(TOTALS)" in line else Path(f[5]).name] = {"text": int(f[0]), "data": int(f[1]), "bss": int(f[2])}
+        name = "total" if "(TOTALS)" in line else re.sub(r"\s*\(ex .*\)$", "", " ".join(f[5:]))
+        rows[name] = {"text": int(f[0]), "data": int(f[1]), "bss": int(f[2])}
     return rows
 
 
