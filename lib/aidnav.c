@@ -581,8 +581,15 @@ aidnav_status_t aidnav_depth(aidnav_t *nav, const aidnav_depth_in_t *s)
 
 aidnav_status_t aidnav_heading(aidnav_t *nav, const aidnav_heading_in_t *s)
 {
+    return aidnav_heading_r(nav, s, NULL);
+}
+
+aidnav_status_t aidnav_heading_r(aidnav_t *nav, const aidnav_heading_in_t *s,
+                                 aidnav_heading_result_t *res)
+{
     aidnav_status_t st;
     lkf_row_t h;
+    lkf_update_info_t info;
     double pred, z;
     int step;
     if (!nav || !s) return AIDNAV_E_ARG;
@@ -594,6 +601,7 @@ aidnav_status_t aidnav_heading(aidnav_t *nav, const aidnav_heading_in_t *s)
     nav->have_heading = 1;
     nav->count.heading++;
     update_velocity(nav);
+    if (res) memset(res, 0, sizeof *res);
     if (!nav->initialised) return AIDNAV_OK;
     /* §6 heading: z = psi_c = psi + c_psi + w; the measurement is unwrapped
      * next to its prediction. */
@@ -602,7 +610,12 @@ aidnav_status_t aidnav_heading(aidnav_t *nav, const aidnav_heading_in_t *s)
     z = pred + wrap_pi(nav->heading_c - pred);
     lkf_update_scalar(&nav->kf, &h, z, 0.0,
                       nav->cfg.model.compass_white_sigma * nav->cfg.model.compass_white_sigma,
-                      NULL);
+                      res ? &info : NULL);
+    if (res) {
+        res->used = 1;
+        res->innovation = info.innovation;
+        res->innovation_var = info.innovation_var;
+    }
     nav->step_flags |= AIDNAV_F_HEADING_USED;
     nav->count.headings_used++;
     return AIDNAV_OK;
@@ -674,7 +687,7 @@ aidnav_status_t aidnav_fix(aidnav_t *nav, const aidnav_fix_in_t *s,
     aidnav_fix_result_t r;
     aidnav_status_t st;
     lkf_row_t H[2];
-    double p[2], sw[2], R[4], nu[2], nis;
+    double p[2], sw[2], R[4], nu[2], S[4], nis;
     int step;
     if (!nav || !s) return AIDNAV_E_ARG;
     if (!fin(s->latitude) || !fin(s->longitude) || !fin(s->depth) ||
@@ -715,9 +728,12 @@ aidnav_status_t aidnav_fix(aidnav_t *nav, const aidnav_fix_in_t *s,
     r.sigma[0] = sw[0];
     r.sigma[1] = sw[1];
     /* §6 gate: NIS = nu' S^-1 nu against the chi-square 2-dof quantile. */
-    if (lkf_innovation(&nav->kf, 2, H, p, NULL, R, nu, NULL, &nis) != LKF_OK)
+    if (lkf_innovation(&nav->kf, 2, H, p, NULL, R, nu, S, &nis) != LKF_OK)
         return AIDNAV_E_NUMERIC;
     r.nis = nis;
+    r.innovation_cov[0] = S[0];
+    r.innovation_cov[1] = S[1];
+    r.innovation_cov[2] = S[3];
     r.innovation[0] = nu[0];
     r.innovation[1] = nu[1];
     if (nis > nav->gate_threshold) {

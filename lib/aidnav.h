@@ -198,7 +198,20 @@ typedef struct {
     double threshold;              /* gate threshold it was tested against */
     double innovation[2];          /* m, north/east: measured - predicted */
     double sigma[2];               /* m, white sigma used, north/east */
+    double innovation_cov[3];      /* m^2: S = H P H' + R of the gate (the
+                                      covariance before this fix's update,
+                                      after any heading update of the same
+                                      step): S_NN, S_NE, S_EE; zero for the
+                                      fix that initialised the filter */
 } aidnav_fix_result_t;
+
+/* What happened to a compass heading (aidnav_heading_r). */
+typedef struct {
+    int used;                      /* 1: applied as a filter update (0 before
+                                      the filter is initialised) */
+    double innovation;             /* rad: measured - predicted (wrapped) */
+    double innovation_var;         /* rad^2: S = h P h' + r before the update */
+} aidnav_heading_result_t;
 
 typedef struct {
     int64_t utime;
@@ -295,6 +308,10 @@ aidnav_status_t aidnav_init(aidnav_t *nav, const aidnav_config_t *cfg,
 
 aidnav_status_t aidnav_attitude(aidnav_t *nav, const aidnav_attitude_in_t *s);
 aidnav_status_t aidnav_heading(aidnav_t *nav, const aidnav_heading_in_t *s);
+/* The same, reporting the update's innovation in *res (may be NULL; filled
+ * only on AIDNAV_OK).  aidnav_heading is aidnav_heading_r with res = NULL. */
+aidnav_status_t aidnav_heading_r(aidnav_t *nav, const aidnav_heading_in_t *s,
+                                 aidnav_heading_result_t *res);
 aidnav_status_t aidnav_dvl(aidnav_t *nav, const aidnav_dvl_in_t *s);
 aidnav_status_t aidnav_depth(aidnav_t *nav, const aidnav_depth_in_t *s);
 /* res may be NULL. */
