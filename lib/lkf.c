@@ -20,6 +20,7 @@ const char *lkf_status_str(lkf_status_t s)
     case LKF_E_NOT_PD: return "matrix not positive definite";
     case LKF_E_STORAGE: return "storage failure";
     case LKF_E_CALLBACK: return "transition callback failure";
+    case LKF_E_ASYMMETRIC: return "matrix not symmetric (beyond rounding, LKF_SYM_TOL)";
     }
     return "unknown status";
 }
@@ -502,23 +503,37 @@ lkf_status_t lkf_cholesky(double A[LKF_NMAX][LKF_NMAX], int n)
 
 lkf_status_t lkf_init(lkf_t *kf, int n, const double *x0, const double *P0)
 {
-    double L[LKF_NMAX][LKF_NMAX];
+    double A[LKF_NMAX][LKF_NMAX], L[LKF_NMAX][LKF_NMAX];
     int i, j;
     if (!kf || !x0 || !P0 || n < 1 || n > LKF_NMAX) return LKF_E_ARG;
     for (i = 0; i < n; i++) {
         if (!finite(x0[i])) return LKF_E_NONFINITE;
-        for (j = 0; j < n; j++) {
+        for (j = 0; j < n; j++)
             if (!finite(P0[i * n + j])) return LKF_E_NONFINITE;
-            if (P0[i * n + j] != P0[j * n + i]) return LKF_E_ARG;
-            L[i][j] = P0[i * n + j];
+    }
+    /* Symmetric to rounding (lkf.h): the mean of the two halves, written so
+     * that equal halves give themselves exactly (no overflow of a + b). */
+    for (i = 0; i < n; i++) {
+        A[i][i] = P0[i * n + i];
+        for (j = i + 1; j < n; j++) {
+            const double a = P0[i * n + j], b = P0[j * n + i];
+            if (a != b) {
+                const double tol = LKF_SYM_TOL * sqrt(fabs(P0[i * n + i]) * fabs(P0[j * n + j]));
+                if (!(fabs(b - a) <= tol)) return LKF_E_ASYMMETRIC;
+                A[i][j] = A[j][i] = a + 0.5 * (b - a);
+            } else {
+                A[i][j] = A[j][i] = a;
+            }
         }
     }
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) L[i][j] = A[i][j];
     if (lkf_cholesky(L, n) != LKF_OK) return LKF_E_NOT_PD;
     memset(kf, 0, sizeof *kf);
     kf->n = n;
     for (i = 0; i < n; i++) {
         kf->x[i] = x0[i];
-        for (j = 0; j < n; j++) kf->P[i][j] = P0[i * n + j];
+        for (j = 0; j < n; j++) kf->P[i][j] = A[i][j];
     }
     return LKF_OK;
 }

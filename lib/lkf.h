@@ -65,22 +65,46 @@
  * in time order with lkf_load.  Record N-1 is left as it is: its smoothed
  * estimate equals its filtered one.
  *
- * Example (a constant-velocity model, 1 m position measurements):
+ * Example (a constant-velocity model, 1 m position measurements z[0..N-1]
+ * at 0.1 s, the records in any storage; tests/c/test_header_examples.c
+ * compiles and runs the code between the EXAMPLE markers):
  *
- *     lkf_t kf;  double x0[2] = {0, 1}, P0[4] = {100, 0, 0, 100};
- *     lkf_sparse_t F = {0};  double Q[3] = {1e-3, 1e-3, 1e-2};   // packed
- *     lkf_sparse_add(&F, 0, 0, 1.0); lkf_sparse_add(&F, 0, 1, 0.1);
- *     lkf_sparse_add(&F, 1, 1, 1.0);
- *     lkf_row_t h = {0};  lkf_row_add(&h, 0, 1.0);
- *     lkf_init(&kf, 2, 0, x0, P0);
- *     for (k = 1; k < N; k++) {
- *         lkf_store(&kf, &store, k - 1, NULL, 0);   // commit step k-1
- *         lkf_predict(&kf, &F, Q, NULL);
- *         lkf_update_scalar(&kf, &h, z[k], 0.0, 1.0, NULL);
+ *     // EXAMPLE lkf_cv
+ *     static int cv_transition(void *ctx, const uint8_t *user, lkf_sparse_t *F,
+ *                              double *Q, double *u)
+ *     {
+ *         const double *q = (const double *)ctx;   // the packed Q
+ *         (void)user; (void)u;                     // u stays zero
+ *         lkf_sparse_add(F, 0, 0, 1.0); lkf_sparse_add(F, 0, 1, 0.1);
+ *         lkf_sparse_add(F, 1, 1, 1.0);
+ *         Q[0] = q[0]; Q[1] = q[1]; Q[2] = q[2];
+ *         return 0;
  *     }
- *     lkf_store(&kf, &store, N - 1, NULL, 0);
- *     lkf_smooth(&ws, &store, 2, 0, N, const_transition, &F);  // in place
- *     for (k = 0; k < N; k++) lkf_load(&store, 2, 0, k, xs, Ps, NULL);
+ *
+ *     static lkf_status_t cv_example(const double *z, int N, const lkf_storage_t *store,
+ *                                    lkf_rts_t *ws, double *xs)   // xs: 2 N
+ *     {
+ *         lkf_t kf;  double x0[2] = {0, 1}, P0[4] = {100, 0, 0, 100};
+ *         lkf_sparse_t F = {0};  double Q[3] = {1e-3, 1e-3, 1e-2};   // packed
+ *         lkf_row_t h = {0};  lkf_status_t st;  int k;
+ *         lkf_sparse_add(&F, 0, 0, 1.0); lkf_sparse_add(&F, 0, 1, 0.1);
+ *         lkf_sparse_add(&F, 1, 1, 1.0);
+ *         lkf_row_add(&h, 0, 1.0);
+ *         if ((st = lkf_init(&kf, 2, x0, P0)) != LKF_OK) return st;
+ *         if ((st = lkf_update_scalar(&kf, &h, z[0], 0.0, 1.0, NULL)) != LKF_OK) return st;
+ *         for (k = 1; k < N; k++) {
+ *             if ((st = lkf_store(&kf, store, (uint64_t)k - 1, NULL, 0)) != LKF_OK)
+ *                 return st;                       // commit step k-1
+ *             lkf_predict(&kf, &F, Q, NULL);
+ *             lkf_update_scalar(&kf, &h, z[k], 0.0, 1.0, NULL);
+ *         }
+ *         if ((st = lkf_store(&kf, store, (uint64_t)N - 1, NULL, 0)) != LKF_OK) return st;
+ *         st = lkf_smooth(ws, store, 2, 0, (uint64_t)N, cv_transition, Q);  // in place
+ *         for (k = 0; st == LKF_OK && k < N; k++)
+ *             st = lkf_load(store, 2, 0, (uint64_t)k, xs + 2 * k, NULL, NULL);
+ *         return st;
+ *     }
+ *     // END EXAMPLE
  */
 #ifndef AIDNAV_LKF_H
 #define AIDNAV_LKF_H
@@ -118,7 +142,8 @@ typedef enum {
     LKF_E_NONFINITE,    /* an input was NaN or infinite */
     LKF_E_NOT_PD,       /* a matrix that must be positive definite is not */
     LKF_E_STORAGE,      /* the storage callback reported a failure */
-    LKF_E_CALLBACK      /* the transition callback reported a failure */
+    LKF_E_CALLBACK,     /* the transition callback reported a failure */
+    LKF_E_ASYMMETRIC    /* a matrix that must be symmetric is not (lkf_init) */
 } lkf_status_t;
 
 const char *lkf_status_str(lkf_status_t s);
@@ -250,7 +275,16 @@ typedef struct {
 
 size_t lkf_record_size(int n, size_t user_bytes);
 
-/* x0 (n) and P0 (n x n row-major, symmetric positive definite). */
+/*
+ * x0 (n) and P0 (n x n row-major, symmetric positive definite).  P0 need be
+ * symmetric only to rounding, as a covariance computed by matrix products
+ * is: |P0[i][j] - P0[j][i]| <= LKF_SYM_TOL * sqrt(|P0[i][i] P0[j][j]|) for
+ * every i < j, and the filter starts from the mean of the two,
+ * P0[i][j] + (P0[j][i] - P0[i][j]) / 2 (an exactly symmetric P0 is taken
+ * as it is).  A larger asymmetry is LKF_E_ASYMMETRIC, a P0 that is not
+ * positive definite LKF_E_NOT_PD.
+ */
+#define LKF_SYM_TOL 1e-9
 lkf_status_t lkf_init(lkf_t *kf, int n, const double *x0, const double *P0);
 
 /* x = F x + u; P = F P F' + Q.  Q packed (n(n+1)/2), u may be NULL. */
