@@ -33,6 +33,17 @@ typedef struct {
 void smooth_config_default(smooth_config_t *c);
 /* Read an INI file over *c.  0, or -1 with a one-line "file: line N: reason". */
 int smooth_config_load(smooth_config_t *c, const char *path, char *err, size_t errlen);
+/* The checks smooth_config_load ends with (relations between keys, the
+ * [smooth] ranges): 0, or -1 with "what: reason". */
+int smooth_config_check(const smooth_config_t *c, const char *what, char *err, size_t errlen);
+/* Set one key as a config file line `key = value` in [section] sets it (the
+ * same parsing, units and range; no relation checks: smooth_config_check
+ * after the last key).  0, or -1 with a one-line reason. */
+int smooth_config_set(smooth_config_t *c, const char *section, const char *key,
+                      const char *value, char *err, size_t errlen);
+/* Key i of the table (0..): 1 with its section, name and description, or 0
+ * past the last key. */
+int smooth_config_key(size_t i, const char **section, const char **key, const char **doc);
 /* Write *c as a valid, commented config file. */
 void smooth_config_print(const smooth_config_t *c, FILE *f);
 /* FNV-1a hash of the printed configuration (the storage file's config hash). */

@@ -277,10 +277,15 @@ int smooth_config_load(smooth_config_t *c, const char *path, char *err, size_t e
                  path, r);
         return -1;
     }
+    return smooth_config_check(c, path, err, errlen);
+}
+
+int smooth_config_check(const smooth_config_t *c, const char *what, char *err, size_t errlen)
+{
     if (aidnav_config_check(&c->nav) != AIDNAV_OK) {
         /* every key is within its range: a relation between keys failed */
         snprintf(err, errlen, "%s: the navigator refuses the combination (gap_min_s must be at "
-                 "least max_step_s, max_gap_s at least gap_min_s)", path);
+                 "least max_step_s, max_gap_s at least gap_min_s)", what);
         return -1;
     }
     if (!(c->reorder_window >= 0.0 && c->reorder_window <= 3600.0) ||
@@ -289,10 +294,30 @@ int smooth_config_load(smooth_config_t *c, const char *path, char *err, size_t e
         c->max_discard <= 1.0) || c->fix_step_split < 0 || c->fix_step_split > 1) {
         snprintf(err, errlen, "%s: [smooth] out of range (reorder_window_s 0..3600, "
                  "rate_hz 0 or 1e-6..1000, depth_sigma_m >= 0, leap_seconds 0..100, max_discard 0..1, "
-                 "fix_step_split 0 or 1)", path);
+                 "fix_step_split 0 or 1)", what);
         return -1;
     }
     return 0;
+}
+
+int smooth_config_set(smooth_config_t *c, const char *section, const char *key,
+                      const char *value, char *err, size_t errlen)
+{
+    load_ctx_t L;
+    memset(&L, 0, sizeof L);
+    L.c = c;
+    if (handler(&L, section, key, value)) return 0;
+    snprintf(err, errlen, "%s", L.err);
+    return -1;
+}
+
+int smooth_config_key(size_t i, const char **section, const char **key, const char **doc)
+{
+    if (i >= NKEYS) return 0;
+    *section = keys[i].section;
+    *key = keys[i].key;
+    *doc = keys[i].doc;
+    return 1;
 }
 
 void smooth_config_print(const smooth_config_t *c, FILE *f)
