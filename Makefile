@@ -68,11 +68,11 @@ $(VENV)/.stamp: requirements.txt
 	$(VENV)/bin/pip install --disable-pip-version-check -q -r requirements.txt
 	@touch $@
 # The checkout's package is importable in the project .venv as `aidnav` (its
-# sources and the lcm-gen types under build/), as an editable install would
-# make it, without installing anything: a .pth file.
+# sources, the lcm-gen types and the binding's extension under build/), as an
+# editable install would make it, without installing anything: a .pth file.
 $(VENV)/.checkout-pth: $(VENV)/.stamp Makefile
 	@site=$$($(VENV)/bin/python -c 'import sysconfig; print(sysconfig.get_path("purelib"))') && \
-	printf '%s\n' "$(CURDIR)/python" "$(CURDIR)/$(BUILD)/lcmgen/python" > "$$site/aidnav-checkout.pth"
+	printf '%s\n' "$(CURDIR)/python" "$(CURDIR)/$(BUILD)/lcmgen/python" "$(CURDIR)/$(BUILD)/pyext" > "$$site/aidnav-checkout.pth"
 	@touch $@
 
 # Each suite leaves build/test-results/<name>.txt ("passed N failed M") or a

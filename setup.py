@@ -1,5 +1,9 @@
-"""Build step of the `aidnav` Python package that pyproject.toml cannot say:
-the LCM message types.  lcm-gen (from the lcm wheel, a build requirement)
+"""Build steps of the `aidnav` Python package that pyproject.toml cannot say:
+the LCM message types and the binding of the C core.  The binding,
+aidnav._core, is a cffi extension (API mode) built by
+src/binding/build_ffi.py (cffi_modules below): lib/ compiled with the
+core's flags, src/common/smooth_config.c, src/binding/binding.c; it links
+-linih (Debian's libinih-dev, scripts/deps-apt.sh).  The LCM message types:  lcm-gen (from the lcm wheel, a build requirement)
 writes the Python classes of lcmtypes/*.lcm into the package being built
 (build_lib/aidnav/NAME_t.py), so they are never committed and always match
 the .lcm files the C tools were built from.  Everything else is in
@@ -40,6 +44,16 @@ class SdistWithLcmTypes(sdist):
         os.makedirs(os.path.join(base_dir, "lcmtypes"), exist_ok=True)
         for f in glob.glob(os.path.join(HERE, "lcmtypes", "*.lcm")):
             self.copy_file(f, os.path.join(base_dir, "lcmtypes", os.path.basename(f)))
+        # and the C sources of the binding (the core, the config loader, the driver)
+        for pattern in BINDING_SOURCES:
+            for f in glob.glob(os.path.join(HERE, pattern)):
+                rel = os.path.relpath(f, HERE)
+                os.makedirs(os.path.join(base_dir, os.path.dirname(rel)), exist_ok=True)
+                self.copy_file(f, os.path.join(base_dir, rel))
+
+
+BINDING_SOURCES = ["lib/*.c", "lib/*.h", "src/binding/*.c", "src/binding/*.h",
+                   "src/binding/build_ffi.py", "src/common/smooth_config.c", "src/common/*.h"]
 
 
 # setuptools' own scratch (build/lib, *.egg-info) under the checkout's build/,
@@ -47,4 +61,5 @@ class SdistWithLcmTypes(sdist):
 SCRATCH = os.path.join("build", "pybuild")
 os.makedirs(SCRATCH, exist_ok=True)
 setup(cmdclass={"build_py": BuildPyWithLcmTypes, "sdist": SdistWithLcmTypes},
+      cffi_modules=["src/binding/build_ffi.py:ffibuilder"],
       options={"build": {"build_base": SCRATCH}, "egg_info": {"egg_base": SCRATCH}})

@@ -5,7 +5,8 @@
 # and the lcm-gen types under build/lcmgen/python (no install needed).
 # A fragment declares its tools with  PY_TOOLS += NAME  (sim, report, can2lcm).
 PY_TOOLS :=
-PYTHONPATH_TOOLS := $(CURDIR)/python:$(CURDIR)/$(BUILD)/lcmgen/python
+# build/pyext holds the binding's extension aidnav._core (mk/binding.mk).
+PYTHONPATH_TOOLS := $(CURDIR)/python:$(CURDIR)/$(BUILD)/lcmgen/python:$(CURDIR)/$(BUILD)/pyext
 
 $(BUILD)/bin/aidnav-%: pyproject.toml mk/00-pytools.mk
 	@mkdir -p $(@D)

@@ -45,13 +45,17 @@ PY_VENV     ?= $(PREFIX)/lib/aidnav/venv
 PY_VENV_OWN := yes
 endif
 PY_SCRIPTS  := $(shell sed -n 's/^\(aidnav-[a-z0-9]*\)[[:space:]]*=[[:space:]]*"[A-Za-z0-9_.]*:run"/\1/p' pyproject.toml)
-PY_WHEEL    := $(BUILD)/wheel/aidnav-$(AIDNAV_VERSION)-py3-none-any.whl
-PY_PKG_SRCS := $(shell find python -name '*.py' -o -name '*.dbc') $(LCM_TYPES) pyproject.toml setup.py README.md
+# The wheel carries the binding's extension (aidnav._core, src/binding/):
+# its name has this Python's platform tag, so the rule's target is a stamp.
+PY_WHEEL    := $(BUILD)/wheel/.built
+PY_PKG_SRCS := $(shell find python -name '*.py' -o -name '*.dbc') $(LCM_TYPES) pyproject.toml setup.py README.md \
+               $(BINDING_SRCS)
 
 $(PY_WHEEL): $(PY_PKG_SRCS) $(VENV)/.stamp
 	@rm -rf $(BUILD)/wheel; mkdir -p $(BUILD)/wheel
 	$(PY) -m pip wheel --disable-pip-version-check -q --no-deps -w $(BUILD)/wheel .
-	@test -f $@ || { echo "pip wheel did not make $@ (version in pyproject.toml = AIDNAV_VERSION?)" >&2; exit 1; }
+	@ls $(BUILD)/wheel/aidnav-$(AIDNAV_VERSION)-*.whl >/dev/null 2>&1 || { echo "pip wheel did not make $(BUILD)/wheel/aidnav-$(AIDNAV_VERSION)-*.whl (version in pyproject.toml = AIDNAV_VERSION?)" >&2; exit 1; }
+	@touch $@
 wheel: $(PY_WHEEL)
 .PHONY: wheel
 # requirements.txt as pip constraints (which take no extras).
