@@ -165,9 +165,7 @@ void bnd_release(void *p) { free(p); }
 static void fill_epoch(const bnd_t *b, bnd_epoch_t *e)
 {
     aidnav_solution_t s;
-    aidnav_deadreckon_t dr;
     aidnav_solution(&b->nav, &s);
-    aidnav_deadreckon(&b->nav, &dr);
     memset(e, 0, sizeof *e);
     e->utime = s.utime;
     e->north = s.north;
@@ -184,9 +182,13 @@ static void fill_epoch(const bnd_t *b, bnd_epoch_t *e)
     e->fix_error_north = s.fix_error_north;
     e->fix_error_east = s.fix_error_east;
     e->sigma_compass_error = s.sigma_compass_error;
-    e->depth = dr.depth;
-    e->roll = dr.roll;
-    e->pitch = dr.pitch;
+    /* the held values aidnav_deadreckon reports (its o->depth = nav->depth,
+     * o->roll = nav->roll, o->pitch = nav->pitch), read without the rest of
+     * the dead-reckoning solution it computes (latitude/longitude, flags),
+     * which no epoch field uses */
+    e->depth = b->nav.depth;
+    e->roll = b->nav.roll;
+    e->pitch = b->nav.pitch;
     e->flags = s.flags;
     e->segment = b->segment;
     e->depth_known = aidnav_counters(&b->nav)->depth > 0;
