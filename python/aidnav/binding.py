@@ -398,12 +398,12 @@ class Navigator:
         s = self._att
         s.utime, s.roll, s.pitch = utime, roll, pitch
         s.rate[0], s.rate[1], s.rate[2] = rate[0], rate[1], rate[2]
-        self._check(lib.bnd_attitude(self._b, s), "attitude", utime)
+        self._check(lib.bnd_attitude(self._live(), s), "attitude", utime)
 
     def heading(self, utime, heading):
         s = self._hd
         s.utime, s.heading = utime, heading
-        self._check(lib.bnd_heading(self._b, s, self._hres), "heading", utime)
+        self._check(lib.bnd_heading(self._live(), s, self._hres), "heading", utime)
         r = self._hres
         return HeadingResult(bool(r.used), r.innovation, r.innovation_var)
 
@@ -412,12 +412,12 @@ class Navigator:
         s.utime = utime
         s.velocity[0], s.velocity[1], s.velocity[2] = velocity[0], velocity[1], velocity[2]
         s.bottom_lock = 1 if bottom_lock else 0
-        self._check(lib.bnd_dvl(self._b, s), "dvl", utime)
+        self._check(lib.bnd_dvl(self._live(), s), "dvl", utime)
 
     def depth(self, utime, depth):
         s = self._dep
         s.utime, s.depth = utime, depth
-        self._check(lib.bnd_depth(self._b, s), "depth", utime)
+        self._check(lib.bnd_depth(self._live(), s), "depth", utime)
 
     def fix(self, utime, latitude, longitude, depth=0.0, slant_range=0.0, sigma_north=0.0,
             sigma_east=0.0):
@@ -425,7 +425,7 @@ class Navigator:
         s.utime, s.latitude, s.longitude = utime, latitude, longitude
         s.depth, s.slant_range, s.sigma_north, s.sigma_east = (depth, slant_range, sigma_north,
                                                               sigma_east)
-        self._check(lib.bnd_fix(self._b, s, self._fres), "fix", utime)
+        self._check(lib.bnd_fix(self._live(), s, self._fres), "fix", utime)
         r = self._fres
         return FixResult(bool(r.used_for_init), bool(r.accepted), bool(r.recovery), r.nis,
                          r.threshold, (r.innovation[0], r.innovation[1]),
@@ -435,49 +435,56 @@ class Navigator:
     def solution(self):
         """The latest filtered epoch (a record of EPOCH_DTYPE)."""
         e = ffi.new("bnd_epoch_t *")
-        st = lib.bnd_last_epoch(self._b, e)
+        st = lib.bnd_last_epoch(self._live(), e)
         if st != 0:
             raise _error(st, what="solution()")
         return np.frombuffer(ffi.buffer(e), EPOCH_DTYPE).copy()[0]
 
     def finish(self):
         """End the forward pass; the filtered epochs."""
-        st = lib.bnd_finish(self._b)
+        st = lib.bnd_finish(self._live())
         if st != 0:
             raise _error(st, what="finish()")
         return self.filtered()
 
     def filtered(self):
         n = ffi.new("size_t *")
-        p = lib.bnd_epochs(self._b, 0, n)
+        p = lib.bnd_epochs(self._live(), 0, n)
         return _epochs_copy(p, n[0])
 
     def smooth(self):
         """The RTS pass (after finish); the smoothed epochs."""
-        st = lib.bnd_smooth(self._b)
+        st = lib.bnd_smooth(self._live())
         if st != 0:
-            raise _error(st, what="smooth()" + ("" if self._b.finished else
+            raise _error(st, what="smooth()" + ("" if self._live().finished else
                                                  " before finish()"))
         n = ffi.new("size_t *")
-        p = lib.bnd_epochs(self._b, 1, n)
+        p = lib.bnd_epochs(self._live(), 1, n)
         return _epochs_copy(p, n[0])
 
     @property
     def loglik(self):
-        return _loglik(self._b)
+        return _loglik(self._live())
 
     @property
     def counters(self):
-        return _counters(self._b)
+        return _counters(self._live())
 
     @property
     def epochs(self):
-        return int(self._b.seg_steps)
+        return int(self._live().seg_steps)
 
     def close(self):
-        """Free the navigator's memory now (and close its storage file)."""
+        """Free the navigator's memory now (and close its storage file); any
+        later call raises ValueError."""
         if self._b is not None:
             lib.bnd_free(self._b)
+        self._b = None
+
+    def _live(self):
+        if self._b is None:
+            raise ValueError("the Navigator was closed")
+        return self._b
 
     def __enter__(self):
         return self

@@ -368,6 +368,11 @@ def test_navigator_errors_name_the_sample_and_the_status():
     with pytest.raises(aidnav.CoreError, match="out of order"):
         nav.smooth()                            # before finish()
     assert len(nav.finish()) == 1
+    nav.close()
+    with pytest.raises(ValueError, match="closed"):
+        nav.dvl(T0 + 6000, (1.0, 0.0, 0.0))
+    with aidnav.Navigator() as n2:
+        n2.attitude(T0, 0.0, 0.0, (0, 0, 0))
 
 
 def test_batch_errors_name_the_callers_index(fixture_samples):
