@@ -25,9 +25,13 @@ import platform
 import subprocess
 import time
 
-import numpy as np
+# numpy's BLAS threads are not needed here; idle they spin and take the CPU
+# the measured single-threaded runs want (2 cores shared by several jobs)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import aidnav
+import numpy as np  # noqa: E402
+
+import aidnav  # noqa: E402
 
 
 def mission(n, seed=1):
