@@ -48,15 +48,17 @@ Per sample -- Navigator(config=None, *, store=None)
     than max_gap after the previous one raises SegmentEnd (a CoreError):
     finish/smooth this navigator and start a new one with that sample.
 
-Batch -- run_batch(config, samples, *, smooth=False, epochs=True, store=None,
-                   errors="raise") -> BatchResult
+Batch -- run_batch(config, samples, *, smooth=False, epochs=True, filtered=True,
+                   store=None, errors="raise") -> BatchResult
     The whole mission through the forward pass in one C loop (no Python call
     per sample): samples (a Samples, or a dict of its keyword arguments) is
     merged by (utime, kind, index) in aidnav-smooth's tie order at equal
     utime: attitude, depth, DVL, heading, fix (src/common/smooth_merge.c).
     A gap longer than max_gap ends the segment and starts a new navigator
     with the sample after it, as aidnav-smooth does (epochs carry `segment`).
-    smooth=True also runs the RTS pass of each segment (needs epochs=True).
+    smooth=True also runs the RTS pass of each segment (needs epochs=True);
+    with filtered=False the smoothed epochs are written over the filtered
+    ones (one array, BatchResult.filtered None: half the memory).
     epochs=False keeps no epoch arrays and writes the records to a sink
     (constant memory: for evaluating the likelihood many times).  store: as
     for Navigator (None: memory when smoothing, else the sink).
@@ -169,7 +171,9 @@ _EPOCH_FIELDS = ["north", "east", "latitude", "longitude", "heading", "sigma_nor
 EPOCH_DTYPE = _struct_dtype("bnd_epoch_t", [("utime", np.int64, None)]
                             + [(f, np.float64, None) for f in _EPOCH_FIELDS]
                             + [("flags", np.uint32, None), ("segment", np.uint32, None),
-                               ("depth_known", np.int32, None)])
+                               ("depth_known", np.int32, None),
+                               # no gap in the dtype: numpy copies gaps as garbage
+                               ("reserved", np.int32, None)])
 _EPOCH_SIZE = ffi.sizeof("bnd_epoch_t")
 
 HeadingResult = collections.namedtuple("HeadingResult", "used innovation innovation_var")
@@ -571,7 +575,8 @@ class BatchResult:
                 f"samples={self.samples})")
 
 
-def run_batch(config, samples, *, smooth=False, epochs=True, store=None, errors="raise"):
+def run_batch(config, samples, *, smooth=False, epochs=True, filtered=True, store=None,
+              errors="raise"):
     """The mission in samples through the core in one C loop (module docstring)."""
     if errors not in ("raise", "skip"):
         raise ValueError(f"errors: 'raise' or 'skip', not {errors!r}")
@@ -582,7 +587,10 @@ def run_batch(config, samples, *, smooth=False, epochs=True, store=None, errors=
         samples = Samples(**samples)
     if not isinstance(samples, Samples):
         raise TypeError("samples: want an aidnav.Samples or a dict of its keyword arguments")
+    if not filtered and not smooth:
+        raise ValueError("filtered=False is for smooth=True (else use epochs=False)")
     cfg, b = _session(config, store, epochs, not smooth)
+    b.smooth_in_place = 0 if filtered else 1
     try:
         inp = ffi.new("bnd_inputs_t *")
         keep = []
@@ -602,8 +610,9 @@ def run_batch(config, samples, *, smooth=False, epochs=True, store=None, errors=
                              sample=int(out.sample), utime=utime)
             raise _error(st, what="finishing the run")
         n = ffi.new("size_t *")
-        filtered = smoothed = None
-        if epochs:
+        smoothed = None
+        want_filtered, filtered = filtered, None
+        if epochs and want_filtered:
             p = lib.bnd_take_filtered(b, n)
             filtered = _epochs_owned(p, n[0])
         if smooth:

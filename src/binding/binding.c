@@ -315,8 +315,8 @@ static int on_smoothed(void *ctx, const aidnav_solution_t *s)
     if (b->sm_k >= b->seg_steps) return 1;
     side = &b->ep[b->seg_first + b->sm_k];
     if (side->utime != s->utime) return 1;   /* cannot happen: one per epoch */
-    e = &b->sm[b->nsm];
-    *e = *side;
+    e = b->smooth_in_place ? &b->ep[b->seg_first + b->sm_k] : &b->sm[b->nsm];
+    if (e != side) *e = *side;
     e->north = s->north;
     e->east = s->east;
     e->latitude = s->latitude;
@@ -342,7 +342,8 @@ int bnd_smooth(bnd_t *b)
     int r;
     if (!b->finished || b->smoothed || !b->keep_epochs || b->store_kind == BND_STORE_SINK)
         return BND_E_STATE;
-    if ((r = grow((void **)&b->sm, &b->cap_sm, b->nsm + (size_t)b->seg_steps,
+    if (!b->smooth_in_place &&
+        (r = grow((void **)&b->sm, &b->cap_sm, b->nsm + (size_t)b->seg_steps,
                   sizeof(bnd_epoch_t))) != 0)
         return r;
     b->sm_k = 0;
@@ -423,7 +424,17 @@ bnd_epoch_t *bnd_take_filtered(bnd_t *b, size_t *n)
 
 bnd_epoch_t *bnd_take_smoothed(bnd_t *b, size_t *n)
 {
-    bnd_epoch_t *p = b->sm;
+    bnd_epoch_t *p;
+    if (b->smooth_in_place) {
+        *n = b->nsm;
+        b->nsm = 0;
+        p = b->ep;
+        b->ep = NULL;
+        b->nep = b->cap_ep = 0;
+        b->seg_first = 0;
+        return p;
+    }
+    p = b->sm;
     *n = b->nsm;
     b->sm = NULL;
     b->nsm = b->cap_sm = 0;

@@ -89,6 +89,8 @@ typedef struct {
     bnd_epoch_t *sm;               /* smoothed epochs */
     size_t nsm, cap_sm;
     size_t sm_k;                   /* smoothed epochs of the segment delivered */
+    int smooth_in_place;           /* 1: the smoothed epochs overwrite the
+                                      filtered ones (no second array) */
     uint32_t segment;
     int finished, smoothed;
     bnd_loglik_t ll;
@@ -111,7 +113,9 @@ int bnd_heading(bnd_t *b, const aidnav_heading_in_t *s, aidnav_heading_result_t 
 int bnd_fix(bnd_t *b, const aidnav_fix_in_t *s, aidnav_fix_result_t *res);
 
 /* End the segment's forward pass (aidnav_finish); then bnd_smooth runs the
- * RTS pass and appends the segment's smoothed epochs. */
+ * RTS pass and appends the segment's smoothed epochs (with smooth_in_place
+ * set: writes them over the segment's filtered epochs, which are then
+ * gone; bnd_take_smoothed hands out that array). */
 int bnd_finish(bnd_t *b);
 int bnd_smooth(bnd_t *b);
 /* Finish (and smooth if `smooth`) the segment and start the next one with

@@ -140,6 +140,7 @@ typedef struct {
     uint32_t segment;
     size_t nep, nsm;
     uint64_t seg_steps;
+    int smooth_in_place;
     bnd_loglik_t ll;
     ...;
 } bnd_t;

@@ -6,10 +6,11 @@ same machine, interleaved, best of N each (and the median of the N
 run-by-run ratios; the load average is recorded: on a shared machine the
 figures move with it).
 
-The binding's run is the whole of run_batch(smooth=True, store=FILE): the
-same file store as bench_core, and more work than bench_core does (a
-filtered snapshot per epoch, both epoch arrays handed to numpy, the
-log-likelihood).  Also measured: the memory store, and the forward pass
+The binding's run is the whole of run_batch(smooth=True, filtered=False,
+store=FILE): the same file store as bench_core, the smoothed solutions
+handed to numpy as bench_core hands them to its callback, and a little more
+work (a filtered snapshot per epoch, the log-likelihood).  Also with both
+epoch arrays (filtered=True).  Also measured: the memory store, and the forward pass
 alone (run_batch(epochs=False), the likelihood-only path the mission mode of
 aidnav-identify uses) against bench_core's forward_s.  The samples are made
 before the clock starts (numpy, like the values bench_core draws inline).
@@ -63,15 +64,25 @@ def mission(n, seed=1):
 
 
 def core_run(exe, n, store):
-    p = subprocess.run([exe, str(n), str(store)], capture_output=True, text=True, check=True)
+    """bench_core's JSON line, plus its whole process's CPU time (user + sys:
+    its sample generation included, as in its own forward_s)."""
+    p = subprocess.Popen([exe, str(n), str(store)], stdout=subprocess.PIPE, text=True)
+    out = p.stdout.read()
+    _, status, ru = os.wait4(p.pid, 0)
+    p.returncode = os.waitstatus_to_exitcode(status)
+    if p.returncode != 0:
+        raise RuntimeError(f"{exe} exited {p.returncode}")
     os.unlink(store)
-    return json.loads(p.stdout)
+    r = json.loads(out)
+    r["cpu_s"] = ru.ru_utime + ru.ru_stime
+    return r
 
 
 def timed(fn):
-    t = time.perf_counter()
+    """(wall s, CPU s of this process, result)."""
+    t, c = time.perf_counter(), time.process_time()
     r = fn()
-    return time.perf_counter() - t, r
+    return time.perf_counter() - t, time.process_time() - c, r
 
 
 def main():
@@ -87,19 +98,25 @@ def main():
     n = a.epochs
     s = mission(n)
     store = work / "binding.store"
-    core, file_, mem, fwd = [], [], [], []
+    core, file_, mem, fwd, file_cpu, both = [], [], [], [], [], []
     res = None
     for _ in range(a.runs):
         core.append(core_run(a.bench_core, n, work / "core.store"))
-        dt, res = timed(lambda: aidnav.run_batch(None, s, smooth=True, store=store))
+        dt, cpu, res = timed(lambda: aidnav.run_batch(None, s, smooth=True, filtered=False,
+                                                      store=store))
         assert len(res.smoothed) == n and res.segments == 1, res
         file_.append(dt)
+        file_cpu.append(cpu)
         del res
         os.unlink(store)
-        dt, res = timed(lambda: aidnav.run_batch(None, s, smooth=True))
+        dt, _, res = timed(lambda: aidnav.run_batch(None, s, smooth=True, store=store))
+        both.append(dt)
+        del res
+        os.unlink(store)
+        dt, _, res = timed(lambda: aidnav.run_batch(None, s, smooth=True))
         mem.append(dt)
         del res
-        dt, res = timed(lambda: aidnav.run_batch(None, s, epochs=False))
+        dt, _, res = timed(lambda: aidnav.run_batch(None, s, epochs=False))
         fwd.append(dt)
     pair = sorted((c["forward_s"] + c["smooth_s"]) / t for c, t in zip(core, file_))
     core_rate = max(c["epochs_per_s"] for c in core)
@@ -107,11 +124,19 @@ def main():
     rate = n / min(file_)
     out = {
         "ratio": rate / core_rate,
+        "ratio_cpu": min(c["cpu_s"] for c in core) / min(file_cpu),
         "binding_epochs_per_s": rate,
         "core_epochs_per_s": core_rate,
-        "what": "run_batch(smooth=True, file store) vs bench_core (forward + RTS + delivery, "
-                "file store), best of each",
-        "memory_store": {"ratio": (n / min(mem)) / core_rate, "binding_epochs_per_s": n / min(mem)},
+        "what": "run_batch(smooth=True, filtered=False, file store: the smoothed solutions, as "
+                "bench_core delivers them) vs bench_core (forward + RTS + delivery, file store), "
+                "best of each, wall clock (bench_core's own rate); ratio_cpu: "
+                "the same by CPU time (bench_core's whole process, its sample generation "
+                "included; run_batch's), which a loaded machine disturbs less",
+        "filtered_and_smoothed": {"ratio": (n / min(both)) / core_rate,
+                                  "binding_epochs_per_s": n / min(both),
+                                  "what": "run_batch(smooth=True, file store): both epoch arrays"},
+        "memory_store": {"ratio": (n / min(mem)) / core_rate, "binding_epochs_per_s": n / min(mem),
+                         "what": "run_batch(smooth=True), lib's memory store, both arrays"},
         "forward_only": {"ratio": (n / min(fwd)) / core_fwd_rate,
                          "binding_epochs_per_s": n / min(fwd),
                          "core_epochs_per_s": core_fwd_rate,
@@ -122,7 +147,9 @@ def main():
         "loadavg_1min_at_end": os.getloadavg()[0],
         "cpus": os.cpu_count(),
         "runs": a.runs,
-        "times_s": {"binding_file": file_, "binding_memory": mem, "binding_forward": fwd,
+        "times_s": {"binding_file": file_, "binding_file_cpu": file_cpu, "binding_both": both,
+                    "core_cpu": [c["cpu_s"] for c in core],
+                    "binding_memory": mem, "binding_forward": fwd,
                     "core": [c["forward_s"] + c["smooth_s"] for c in core],
                     "core_forward": [c["forward_s"] for c in core]},
         "loglik": res.loglik.total, "fixes_used": res.counters["fixes_used"],
@@ -131,7 +158,8 @@ def main():
     }
     pathlib.Path(a.out).write_text(json.dumps(out, indent=2) + "\n")
     print(f"bench-binding: {n} epochs: run_batch {rate:,.0f} epochs/s, bench_core "
-          f"{core_rate:,.0f} epochs/s: ratio {out['ratio']:.3f} (memory store "
+          f"{core_rate:,.0f} epochs/s: ratio {out['ratio']:.3f} (by CPU time "
+          f"{out['ratio_cpu']:.3f}; filtered + smoothed {out['filtered_and_smoothed']['ratio']:.3f}; memory store "
           f"{out['memory_store']['ratio']:.3f}; forward only {out['forward_only']['ratio']:.3f})"
           f" -> {a.out}")
 

@@ -162,6 +162,8 @@ def test_batch_equals_the_per_sample_path(tmp_path, fixture_samples):
     rf = aidnav.run_batch(NONDEFAULT, fixture_samples, smooth=True, store=tmp_path / "st")
     assert rf.smoothed.tobytes() == sm.tobytes() and rf.loglik == nav.loglik
     assert (tmp_path / "st").stat().st_size == 256 + 300 * nav.counters["steps"]
+    ri = aidnav.run_batch(NONDEFAULT, fixture_samples, smooth=True, filtered=False)
+    assert ri.filtered is None and ri.smoothed.tobytes() == sm.tobytes()
     rl = aidnav.run_batch(NONDEFAULT, fixture_samples, epochs=False)
     assert rl.filtered is None and rl.smoothed is None and rl.loglik == nav.loglik
     # per-sample with the file store too
@@ -406,6 +408,8 @@ def test_batch_crosses_a_gap_longer_than_max_gap_into_a_new_segment(fixture_samp
     for v in a.values():
         v["utime"][v["utime"] > mid] += 7200_000_000
     r = aidnav.run_batch(None, aidnav.Samples(**a), smooth=True)
+    ri = aidnav.run_batch(None, aidnav.Samples(**a), smooth=True, filtered=False)
+    assert ri.smoothed.tobytes() == r.smoothed.tobytes()
     assert r.segments == 2 and cut == T0
     seg = r.smoothed["segment"]
     assert set(seg) == {0, 1} and np.all(np.diff(seg.astype(int)) >= 0)
