@@ -52,7 +52,7 @@ PY_PKG_SRCS := $(shell find python -name '*.py' -o -name '*.dbc') $(LCM_TYPES) p
                $(BINDING_SRCS)
 
 $(PY_WHEEL): $(PY_PKG_SRCS) $(VENV)/.stamp
-	@rm -rf $(BUILD)/wheel; mkdir -p $(BUILD)/wheel
+	@rm -rf $(BUILD)/wheel $(BUILD)/pybuild; mkdir -p $(BUILD)/wheel   # pybuild: setuptools reuses its objects whatever the flags
 	$(PY) -m pip wheel --disable-pip-version-check -q --no-deps -w $(BUILD)/wheel .
 	@ls $(BUILD)/wheel/aidnav-$(AIDNAV_VERSION)-*.whl >/dev/null 2>&1 || { echo "pip wheel did not make $(BUILD)/wheel/aidnav-$(AIDNAV_VERSION)-*.whl (version in pyproject.toml = AIDNAV_VERSION?)" >&2; exit 1; }
 	@touch $@

@@ -35,6 +35,9 @@ ROOT = os.path.dirname(os.path.dirname(HERE))
 LIB = os.path.join(ROOT, "lib")
 COMMON = os.path.join(ROOT, "src", "common")
 CORE_SOURCES = ["lkf.c", "nav7.c", "aidnav.c", "aidnav_store_mem.c", "aidnav_store_file.c"]
+# debug information names sources relative to the tree built from (an
+# installed module holds no path into the checkout: tests/python/test_install.py)
+PREFIX_MAP = f"-ffile-prefix-map={ROOT}=."
 
 
 def _has_avx2_fma(cc):
@@ -58,7 +61,8 @@ def core_cflags(cc):
         flags = shlex.split(env)
     else:
         arch = ["-march=x86-64-v3", "-mtune=native"] if _has_avx2_fma(cc) else []
-        flags = ["-O3", *arch, "-ffp-contract=fast", "-fno-tree-loop-vectorize", "-g", "-std=c99"]
+        flags = ["-O3", *arch, "-ffp-contract=fast", "-fno-tree-loop-vectorize", "-g",
+                 PREFIX_MAP, "-std=c99"]
     return flags + ["-fPIC", "-fno-semantic-interposition"]
 
 
@@ -207,7 +211,7 @@ def make_builder(objdir):
         sources=[os.path.join(HERE, "binding.c"), os.path.join(COMMON, "smooth_config.c")],
         include_dirs=[LIB, COMMON, HERE],
         define_macros=[("_GNU_SOURCE", None)],
-        extra_compile_args=["-std=c11", "-O2"],
+        extra_compile_args=["-std=c11", "-O2", PREFIX_MAP],
         extra_objects=compile_core(objdir),
         libraries=["inih", "m"],
     )
