@@ -21,7 +21,7 @@ LCMGEN_CFLAGS   = -std=gnu11 -O2 -g $(PREFIX_MAP) -w -I$(LCMGEN_C) -I$(LCM_WHEEL
 
 SMOOTH_LCMGEN_OBJS := $(patsubst %,$(SMOOTH_DIR)/lcmgen/aidnav_%.o,attitude_t depth_t dvl_t heading_t nav_t position_fix_t)
 SMOOTH_OBJS := $(patsubst %,$(SMOOTH_DIR)/%.o,lcmlog smooth_config smooth_decode utime_judge smooth_merge smooth_export aidnav_smooth)
-SMOOTH_HDRS := src/common/lcmlog.h src/common/smooth.h src/common/smooth_decode.h src/common/utime_judge.h $(wildcard lib/*.h)
+SMOOTH_HDRS := src/common/lcmlog.h src/common/smooth.h src/smooth/smooth_export.h src/common/smooth_decode.h src/common/utime_judge.h $(wildcard lib/*.h)
 
 $(SMOOTH_DIR)/lcmgen/%.o: $(LCMGEN_STAMP)
 	@mkdir -p $(@D)
@@ -78,13 +78,14 @@ test-smooth: $(BUILD)/bin/aidnav-smooth $(BUILD)/tests/aidnav-lcmdump $(BUILD)/b
 
 TEST_SUITES += test-lcmlog test-utime-judge test-smooth
 
-# Benchmark: a 6-hour simulated mission (aidnav-sim, not committed), then
-# end-to-end aidnav-smooth; build/bench/smooth.json.
+# Benchmark: 1-, 6- and 24-hour simulated missions (aidnav-sim, not
+# committed) through aidnav-smooth, with its peers (cat, the liblcm read loop
+# of mk/smoothbench.mk) in the same run; build/bench/smooth.json.
 bench-smooth: $(BUILD)/bin/aidnav-smooth $(BUILD)/bin/aidnav-sim $(BUILD)/bench/maxrss
 	@mkdir -p $(BUILD)/bench
 	PYTHONPATH="$(PYTHONPATH_TOOLS)" \
 	$(PY) tests/python/bench_smooth.py --bin $(BUILD)/bin --work $(BUILD)/bench/smooth-work \
-	    --out $(BUILD)/bench/smooth.json --maxrss $(BUILD)/bench/maxrss
+	    --out $(BUILD)/bench/smooth.json --maxrss $(BUILD)/bench/maxrss --peer $(BUILD)/bench/lcm_read_peer
 
 BENCHES += bench-smooth
 
@@ -96,4 +97,4 @@ smooth-golden: $(BUILD)/bin/aidnav-smooth
 	@git diff --stat -- fixtures/mission-small/smoothed.csv || true
 HELP_LINES += "make~test-smooth~~~~~aidnav-smooth~tests~(round~trip,~corruption,~merge,~exports,~golden)"
 HELP_LINES += "make~smooth-golden~~~regenerate~fixtures/mission-small/smoothed.csv~(review~the~diff)"
-HELP_LINES += "make~bench-smooth~~~~6-hour~mission~through~aidnav-smooth:~build/bench/smooth.json"
+HELP_LINES += "make~bench-smooth~~~~1/6/24-hour~missions,~aidnav-smooth~vs~liblcm~read~and~cat:~build/bench/smooth.json"

@@ -1,8 +1,8 @@
 /*
- * smooth.h — the parts of aidnav-smooth (src/smooth/aidnav_smooth.c): its
- * configuration (smooth_config.c, INI via inih), the merge of any number of
- * LCM logs into one time-ordered sample stream (smooth_merge.c) and the
- * exports of the smoothed navigation (smooth_export.c).
+ * smooth.h — what aidnav-smooth and aidnav-navd share: the configuration
+ * (smooth_config.c, INI via inih) and the merge of any number of LCM logs
+ * into one time-ordered sample stream (smooth_merge.c).  The exports of the
+ * smoothed navigation are aidnav-smooth's alone: src/smooth/smooth_export.h.
  *
  * Memory: every object here has a fixed size set at creation (one reader
  * buffer per log, a reorder heap of SMOOTH_HEAP_CAP samples); nothing grows
@@ -76,7 +76,17 @@ typedef struct {
     smooth_sample_u u;
 } smooth_sample_t;
 
-#define SMOOTH_HEAP_CAP 131072u    /* samples held for reordering (about 11 MB) */
+#define SMOOTH_HEAP_CAP 131072u    /* samples held for reordering (about 14 MB) */
+
+/* A held sample's place in the order: utime, then ks = kind << 61 |
+ * seq << 17 | slot (seq < 2^44; the slot, below SMOOTH_HEAP_CAP = 2^17,
+ * does not change the order of two samples, their seqs differ). */
+typedef struct {
+    int64_t utime;
+    uint64_t ks;
+} smooth_key_t;
+#define SMOOTH_SEQ_MAX (1ull << 44)
+#define SMOOTH_RUN_CAP 16384u      /* keys of the in-order run (a power of 2) */
 #define SMOOTH_MAX_LOGS 64
 #define SMOOTH_MAX_CHANNELS 64     /* distinct channel names counted by name */
 
@@ -98,9 +108,17 @@ typedef struct {
     int64_t last_utime[SMOOTH_MAX_LOGS][SK_N];
     uint64_t total_bytes;
     int64_t window_us;
-    smooth_sample_t *heap;
-    uint32_t heap_n;
+    /* the reorder buffer (smooth_merge.c): heap_n samples in slot[], keyed
+     * by (utime, kind, seq); the keys that arrived in order in a FIFO run,
+     * the others in a min-heap; free slots on a stack */
+    smooth_sample_t *slot;
+    smooth_key_t *run, *heap;
+    uint32_t *free_slot;
+    uint32_t heap_n;                       /* samples held: run_n + hp_n */
+    uint32_t run_head, run_n, hp_n, nfree;
     uint64_t seq;
+    int kind_size[SK_N];                   /* smooth_kind_size, smooth_kind_hash */
+    int64_t kind_hash[SK_N];
     int64_t last_out;                      /* utime of the last sample handed out */
     uint8_t last_out_kind;                 /* and its kind (ties: kind order) */
     int have_out;
@@ -142,72 +160,5 @@ int smooth_merge_next(smooth_merge_t *m, smooth_sample_t *s);
 /* Share of the input bytes consumed, 0..1. */
 double smooth_merge_progress(const smooth_merge_t *m);
 void smooth_merge_close(smooth_merge_t *m);
-
-/* ---- exports ------------------------------------------------------------ */
-
-/* One output epoch (smoothed, or resampled from smoothed). */
-typedef struct {
-    int64_t utime;                 /* us, UTC */
-    double latitude, longitude;    /* rad */
-    double depth;                  /* m, positive down */
-    double north, east;            /* m from the origin */
-    double heading;                /* rad, true, [0, 2pi) */
-    double roll, pitch;            /* rad, MRU (held) */
-    double velocity[3];            /* m/s NED: DVL dead reckoning, depth rate */
-    double rate[3];                /* rad/s, body, MRU (held) */
-    double sigma_north, sigma_east, sigma_heading;    /* m, m, rad */
-    double compass_error;          /* rad */
-    double gyro_error;             /* rad/s */
-    double fix_error_north, fix_error_east;           /* m */
-    uint32_t flags;                /* AIDNAV_F_* */
-} smooth_epoch_t;
-
-/* One GeoJSON vertex, kept in an unlinked temporary file until the close
- * writes the Feature (the geometry and its per-vertex property arrays). */
-typedef struct {
-    double lon, lat;               /* deg, lon in [-180, 180] */
-    double depth, heading, sigma_north, sigma_east, sigma_heading;
-    int64_t utime;
-    uint32_t flags;
-    uint32_t part_start;           /* 1: the first vertex of a LineString part */
-} smooth_geo_vertex_t;
-
-typedef struct {
-    const char *csv, *sbet, *fnv, *geojson;  /* NULL: not wanted */
-    FILE *fcsv, *fsbet, *fsmr, *ffnv, *fgeo, *fjson, *flog;
-#define SMOOTH_EXPORT_FILES 7      /* csv, sbet, smrmsg, fnv, geojson, sbet.json, export log */
-    char tmp[SMOOTH_EXPORT_FILES][1100];   /* partial names, renamed on success */
-    char final_[SMOOTH_EXPORT_FILES][1100];
-    int nfiles;
-    uint64_t count;
-    int gps_week;                  /* of the first epoch */
-    int64_t week_start_us;         /* GPS-epoch utime at which gps_week starts */
-    int64_t first_utime, last_utime;   /* UTC utime of the first and last epoch */
-    double sigma_velocity, sigma_roll_pitch, sigma_depth;
-    int leap_seconds;
-    double rate_hz;                /* the output grid (0: every filter epoch) */
-    /* GeoJSON: the vertices so far (unlinked temporary), the previous one */
-    FILE *fgeov;
-    uint64_t geo_vertices, geo_cuts;
-    smooth_geo_vertex_t geo_prev;
-    char err[1200];
-} smooth_export_t;
-
-/* smrmsg file name for an SBET path: "X.sbet" -> "X.smrmsg", else path + ".smrmsg". */
-void smooth_smrmsg_path(const char *sbet, char *out, size_t n);
-/* POSPac-style export log beside the SBET: "X.sbet" -> "X.export.log", else
- * path + ".export.log" (docs/EXPORTS.md). */
-void smooth_export_log_path(const char *sbet, char *out, size_t n);
-int smooth_export_open(smooth_export_t *x, const smooth_config_t *c);
-int smooth_export_epoch(smooth_export_t *x, const smooth_epoch_t *e);
-/* The final path of every file the exports of *x will write (the smrmsg
- * and the SBET's JSON sidecar included): up to SMOOTH_EXPORT_FILES. */
-int smooth_export_paths(const smooth_export_t *x, char out[][1100], int max);
-/* Finish every file (footers, sidecar), renaming nothing yet.  0 or -1. */
-int smooth_export_close(smooth_export_t *x);
-/* Rename every finished file into place (after everything else succeeded). */
-int smooth_export_commit(smooth_export_t *x);
-/* Remove every partial file (after a failure). */
-void smooth_export_abort(smooth_export_t *x);
 
 #endif /* AIDNAV_SMOOTH_H */

@@ -41,7 +41,7 @@
  *           until the close writes the Feature.
  * Layouts, units, axes and the consumers checked: docs/EXPORTS.md.
  */
-#include "smooth.h"
+#include "smooth_export.h"
 
 #include <errno.h>
 #include <inttypes.h>
@@ -49,6 +49,14 @@
 #include <string.h>
 #include <time.h>
 #include <unistd.h>
+
+/* The streamed files are this process's own (one thread writes them):
+ * glibc's unlocked stdio skips a lock per record. */
+#if defined(__GLIBC__)
+#define FWRITE fwrite_unlocked
+#else
+#define FWRITE fwrite
+#endif
 
 #define RAD2DEG (180.0 / M_PI)
 #define RAD2ARCMIN (60.0 * 180.0 / M_PI)
@@ -75,12 +83,20 @@ void smooth_export_log_path(const char *sbet, char *out, size_t n)
         snprintf(out, n, "%s.export.log", sbet);
 }
 
+/* The streamed files are written in 256 kB blocks, not stdio's 4 kB: the
+ * buffers of one export object at a time (aidnav-smooth has one), taken at
+ * its open and given back by its close or abort; another object opened
+ * meanwhile gets stdio's default buffers. */
+static char io_bufs[X_GEO + 1][256 << 10];
+static const smooth_export_t *io_owner;
+
 static FILE *open_one(smooth_export_t *x, int slot, const char *path, const char *mode)
 {
     snprintf(x->final_[slot], sizeof x->final_[slot], "%s", path);
     snprintf(x->tmp[slot], sizeof x->tmp[slot], "%s.partial", path);
     FILE *f = fopen(x->tmp[slot], mode);
     if (!f) snprintf(x->err, sizeof x->err, "%s: cannot create: %s", x->tmp[slot], strerror(errno));
+    else if (slot <= X_GEO && io_owner == x) setvbuf(f, io_bufs[slot], _IOFBF, sizeof io_bufs[slot]);
     return f;
 }
 
@@ -94,6 +110,7 @@ int smooth_export_open(smooth_export_t *x, const smooth_config_t *c)
     x->sigma_depth = c->depth_sigma;
     x->leap_seconds = c->leap_seconds;
     x->rate_hz = c->rate_hz;
+    if (!io_owner) io_owner = x;
     if (x->csv) {
         if (!(x->fcsv = open_one(x, X_CSV, x->csv, "w"))) return -1;
         fprintf(x->fcsv, "utime,latitude_deg,longitude_deg,depth_m,north_m,east_m,heading_rad,"
@@ -131,13 +148,17 @@ int smooth_export_open(smooth_export_t *x, const smooth_config_t *c)
 static void put_le(FILE *f, const double *v, int n)
 {
     /* little-endian float64 regardless of the host */
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    FWRITE(v, 8, (size_t)n, f);
+#else
     uint8_t b[17 * 8];
     for (int i = 0; i < n; i++) {
         uint64_t u;
         memcpy(&u, &v[i], 8);
         for (int j = 0; j < 8; j++) b[i * 8 + j] = (uint8_t)(u >> (8 * j));
     }
-    fwrite(b, 8, (size_t)n, f);
+    FWRITE(b, 8, (size_t)n, f);
+#endif
 }
 
 /*
@@ -160,12 +181,23 @@ static char *put_fixed(char *p, double v, int dec)
     } else if (n == 0 && signbit(v) && sc <= -0.5) {
         *p++ = '-';
     }
+    /* the digits, least significant first, two at a time (k > dec: a
+     * leading zero before the point) */
+    static const char d2[] = "00010203040506070809101112131415161718192021222324252627282930313233343536373839"
+                             "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
+                             "8081828384858687888990919293949596979899";
     char tmp[24];
     int k = 0;
-    do {
-        tmp[k++] = (char)('0' + n % 10);
-        n /= 10;
-    } while (n > 0 || k <= dec);
+    unsigned long long u = (unsigned long long)n;
+    while (u >= 100) {
+        const unsigned r = (unsigned)(u % 100);
+        u /= 100;
+        tmp[k++] = d2[2 * r + 1];
+        tmp[k++] = d2[2 * r];
+    }
+    tmp[k++] = (char)('0' + u % 10);
+    if (u >= 10) tmp[k++] = (char)('0' + u / 10);
+    while (k <= dec) tmp[k++] = '0';
     while (k > dec) *p++ = tmp[--k];
     if (dec > 0) {
         *p++ = '.';
@@ -198,7 +230,7 @@ int smooth_export_epoch(smooth_export_t *x, const smooth_epoch_t *e)
             p = put_fixed(p, v[i], dec[i]);
         }
         p += sprintf(p, ",%" PRIu32 "\n", e->flags);
-        fwrite(line, 1, (size_t)(p - line), x->fcsv);
+        FWRITE(line, 1, (size_t)(p - line), x->fcsv);
     }
     if (x->fsbet) {
         /* GPS time: integer microseconds first, then seconds of the start week */
@@ -372,6 +404,7 @@ int smooth_export_close(smooth_export_t *x)
     r |= finish_one(x, X_SMR, &x->fsmr);
     r |= finish_one(x, X_FNV, &x->ffnv);
     r |= finish_one(x, X_GEO, &x->fgeo);
+    if (io_owner == x) io_owner = NULL;    /* every file with one of its buffers is closed */
     if (r) return -1;
     if (x->fjson) {
         char smr[1100], lg[1100], day[16];
@@ -476,4 +509,5 @@ void smooth_export_abort(smooth_export_t *x)
         *fs[i] = NULL;
         if (x->tmp[i][0]) unlink(x->tmp[i]);
     }
+    if (io_owner == x) io_owner = NULL;
 }
