@@ -22,6 +22,7 @@ Two ways in:
   - `pip install .` (setup.py: cffi_modules) imports `ffibuilder`; the core
     flags are then the Makefile's defaults, restated in core_cflags() below.
 """
+import glob
 import os
 import shlex
 import subprocess
@@ -34,7 +35,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
 LIB = os.path.join(ROOT, "lib")
 COMMON = os.path.join(ROOT, "src", "common")
-CORE_SOURCES = ["lkf.c", "nav7.c", "aidnav.c", "aidnav_store_mem.c", "aidnav_store_file.c"]
+# every translation unit of the core (as CORE_SRCS of mk/core.mk)
+CORE_SOURCES = sorted(os.path.basename(p) for p in glob.glob(os.path.join(LIB, "*.c")))
 # debug information names sources relative to the tree built from (an
 # installed module holds no path into the checkout: tests/python/test_install.py)
 PREFIX_MAP = f"-ffile-prefix-map={ROOT}=."
