@@ -468,6 +468,7 @@ static int feed(bnd_t *b, const bnd_inputs_t *in, int kind, size_t i)
 int bnd_run(bnd_t *b, const bnd_inputs_t *in, int smooth, int skip_errors, bnd_run_t *out)
 {
     size_t n[BND_NKIND], pos[BND_NKIND];
+    int64_t tnext[BND_NKIND];      /* utime of each kind's next sample */
     int k, r;
     memset(out, 0, sizeof *out);
     n[BND_ATTITUDE] = in->attitude ? in->n_attitude : 0;
@@ -487,17 +488,15 @@ int bnd_run(bnd_t *b, const bnd_inputs_t *in, int smooth, int skip_errors, bnd_r
                 return BND_E_UNSORTED;
             }
     }
+    for (k = 0; k < BND_NKIND; k++) tnext[k] = n[k] ? utime_of(in, k, 0) : INT64_MAX;
     for (;;) {
         int best = -1;
-        int64_t tb = 0;
+        int64_t tb = INT64_MAX;
         /* (utime, kind, index): the first kind with the smallest utime */
         for (k = 0; k < BND_NKIND; k++)
-            if (pos[k] < n[k]) {
-                const int64_t t = utime_of(in, k, pos[k]);
-                if (best < 0 || t < tb) {
-                    best = k;
-                    tb = t;
-                }
+            if (pos[k] < n[k] && (best < 0 || tnext[k] < tb)) {
+                best = k;
+                tb = tnext[k];
             }
         if (best < 0) break;
         r = feed(b, in, best, pos[best]);
@@ -517,6 +516,7 @@ int bnd_run(bnd_t *b, const bnd_inputs_t *in, int smooth, int skip_errors, bnd_r
             }
         }
         pos[best]++;
+        tnext[best] = pos[best] < n[best] ? utime_of(in, best, pos[best]) : INT64_MAX;
         out->samples++;
         continue;
     stop:
