@@ -38,7 +38,7 @@ $(M7_DIR)/lkf_generic.o: lib/lkf.c $(CORE_HDRS)
 	@rm -f $@.tmp.o $@.tmp.su
 
 # The three C test programs of the core, unchanged, against the cmocka shim.
-$(M7_DIR)/test_lkf.elf $(M7_DIR)/test_nav.elf: $(M7_DIR)/%.elf: $(M7_DIR)/obj/%.o $(M7_RT) $(M7_DIR)/libaidnav-m7.a tests/m7/mps2-an500.ld
+$(M7_DIR)/test_lkf.elf $(M7_DIR)/test_nav.elf $(M7_DIR)/test_carry.elf: $(M7_DIR)/%.elf: $(M7_DIR)/obj/%.o $(M7_RT) $(M7_DIR)/libaidnav-m7.a tests/m7/mps2-an500.ld
 	$(CROSS_CC) $(M7_LDFLAGS) -Wl,-Map=$@.map $< $(M7_RT) $(M7_DIR)/libaidnav-m7.a -lm -o $@
 $(M7_DIR)/test_lkf_fastn.elf: $(M7_DIR)/obj/test_lkf_fastn.o $(M7_DIR)/lkf_generic.o $(M7_RT) $(M7_DIR)/libaidnav-m7.a tests/m7/mps2-an500.ld
 	$(CROSS_CC) $(M7_LDFLAGS) -Wl,-Map=$@.map $< $(M7_DIR)/lkf_generic.o $(M7_RT) $(M7_DIR)/libaidnav-m7.a -lm -o $@
@@ -59,7 +59,7 @@ $(M7_DIR)/self-%.elf: tests/m7/selfcheck.c $(M7_RT) tests/m7/mps2-an500.ld
 # writes (tests/m7/ident_gen.c); tests/m7/ident_compare.py compares.
 M7_IDENT := $(M7_DIR)/ident
 M7_HOST_CORE_CFLAGS := $(filter-out -ffp-contract=%,$(CORE_CFLAGS)) -ffp-contract=off
-M7_IDENT_SRCS := lib/lkf.c lib/nav7.c lib/aidnav.c lib/aidnav_store_mem.c
+M7_IDENT_SRCS := $(filter-out lib/aidnav_store_file.c,$(CORE_SRCS))
 $(M7_DIR)/host-core/%.o: lib/%.c $(CORE_HDRS)
 	@mkdir -p $(@D)
 	$(CC) $(M7_HOST_CORE_CFLAGS) -c $< -o $@
@@ -80,7 +80,7 @@ $(M7_IDENT)/.host: $(M7_DIR)/ident-host $(M7_IDENT)/.samples
 	$< $(@D) host && touch $@
 M7_MISSIONS := paper paths
 
-M7_TESTS := test_lkf test_nav test_lkf_fastn
+M7_TESTS := test_lkf test_nav test_lkf_fastn test_carry
 M7_SPECS := $(foreach t,$(M7_TESTS),$(t):$(M7_DIR)/$(t).elf:tests:$(M7_QEMU_TIMEOUT)) \
             $(foreach s,$(M7_SELF),self-$(word 2,$(subst :, ,$(s))):$(M7_DIR)/self-$(word 2,$(subst :, ,$(s))).elf:$(word 3,$(subst :, ,$(s))):$(if $(filter hang,$(word 3,$(subst :, ,$(s)))),5,30))
 M7_SPECS += ident:$(M7_DIR)/ident.elf:run:$(M7_QEMU_TIMEOUT)

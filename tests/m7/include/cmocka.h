@@ -58,5 +58,9 @@ void m7_cmocka_mem_equal(const void *a, const void *b, size_t n, const char *ea,
 #define fail() m7_cmocka_fail(__FILE__, __LINE__, "fail()")
 #define fail_msg(...) m7_cmocka_fail(__FILE__, __LINE__, __VA_ARGS__)
 #define skip() m7_cmocka_fail(__FILE__, __LINE__, "skip() is not supported on the M7 runner")
+/* cmocka's print_message / print_error: to the semihosted stdout / stderr. */
+#include <stdio.h>
+#define print_message(...) printf(__VA_ARGS__)
+#define print_error(...) fprintf(stderr, __VA_ARGS__)
 
 #endif
