@@ -158,6 +158,18 @@ def run_cli(prog, main, argv=None):
         discard_pending()
 
 
+def positive_int(s):
+    """argparse type: an integer >= 1 (aidnav-montecarlo --runs, --workers)."""
+    import argparse
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {s!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1: {s}")
+    return v
+
+
 def tool_path(name):
     """Path of the aidnav program `name` (e.g. "aidnav-smooth"): $AIDNAV_BIN/name
     when AIDNAV_BIN is set; else the checkout's build/bin when this package

@@ -60,6 +60,8 @@ import sys
 import time
 import warnings
 
+from aidnav.cli import positive_int
+
 LOOPBACK = "127.0.0.1"
 DEFAULT_DASHBOARD = LOOPBACK + ":8787"
 
@@ -70,7 +72,7 @@ def add_arguments(parser, workers_help=None):
     g.add_argument("--scheduler", metavar="ADDRESS",
                    help="an existing Dask scheduler (tcp://HOST:8786); default: $DASK_SCHEDULER_ADDRESS, "
                    "else an in-process LocalCluster on 127.0.0.1")
-    g.add_argument("--workers", type=_positive_int, metavar="N",
+    g.add_argument("--workers", type=positive_int, metavar="N",
                    help=workers_help or "LocalCluster: N worker processes (default: one per core); "
                    "--scheduler: wait until the cluster has N workers")
     g.add_argument("--dashboard", metavar="HOST:PORT", default=DEFAULT_DASHBOARD,
@@ -79,17 +81,6 @@ def add_arguments(parser, workers_help=None):
     g.add_argument("--no-dashboard", dest="dashboard", action="store_const", const=None,
                    help="no dashboard for the LocalCluster")
     return g
-
-
-def _positive_int(s):
-    import argparse
-    try:
-        v = int(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {s!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1: {s}")
-    return v
 
 
 class ClusterError(Exception):

@@ -52,7 +52,7 @@ import numpy as np
 from scipy import stats
 
 from aidnav.batch import dask_run
-from aidnav.cli import tool_path
+from aidnav.cli import positive_int, tool_path
 from aidnav.report import navlog as nl
 
 
@@ -85,16 +85,6 @@ class Usage(Exception):
 class Parser(argparse.ArgumentParser):
     def error(self, message):
         raise Usage(message)
-
-
-def positive_int(s):
-    try:
-        v = int(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {s!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1: {s}")
-    return v
 
 
 def positive_float(s):
