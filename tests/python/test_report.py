@@ -9,7 +9,8 @@ issue's, not numbers taken from a run:
   - smoothed equals filtered at the last epoch;
   - Monte Carlo over MC_RUNS seeds: fraction within 1 sigma in [0.60, 0.76]
     for north, east and heading, and the mean NEES inside its chi-square band;
-and the paper's simulated claims of issue 12 over PAPER_SEEDS seeds: filtered
+and the paper's simulated claims of issue 12 over PAPER_SEEDS seeds (the first
+of the Monte Carlo runs, from aidnav-montecarlo's per-run figures): filtered
 1-sigma below 2 m after convergence, smoothed sigma never above filtered,
 smoothed heading sigma and RMS more than 10x below the compass's, RMS error
 against RMS sigma inside the band the seeds' standard error allows (and
@@ -19,7 +20,6 @@ import json
 import math
 import os
 import pathlib
-import shutil
 import subprocess
 import sys
 
@@ -136,16 +136,12 @@ PAPER_SEEDS = 20
 SETTLE_S = 120.0
 
 
-def _paper_seed(seed, work):
-    """One seed of `paper`: simulate, smooth, and the figures the claims need
-    (report.cli's Mission: the solutions and truth in the smoothed frame)."""
+def _paper_figures(mission_logs, nav_log):
+    """One run's figures for the claims, computed here independently of
+    aidnav-montecarlo (through aidnav-report's Mission: the solutions and the
+    truth in the smoothed frame)."""
     from aidnav.report import cli as report
-    d = pathlib.Path(work) / f"s{seed}"
-    d.mkdir()
-    run(BIN / "aidnav-sim", "--scenario", "paper", "--seed", seed, "-o", d / "m.lcmlog", "--quiet")
-    p = run(BIN / "aidnav-smooth", d / "m.lcmlog", "-o", d / "nav.lcmlog", "--quiet", check=False)
-    assert p.returncode in (0, 3), p.stderr          # 3: a gate recovery, said in the verdict
-    m = report.Mission([str(d / "m.lcmlog"), str(d / "nav.lcmlog")], report.read_config(None))
+    m = report.Mission([str(p) for p in mission_logs] + [str(nav_log)], report.read_config(None))
     fi, sm = m.nav["NAV_FILTERED"], m.nav["NAV_SMOOTHED"]
     assert np.array_equal(fi.utime, sm.utime)
     late = m.tsec(fi.utime) >= SETTLE_S
@@ -166,17 +162,53 @@ def _paper_seed(seed, work):
             out[f"{sol}_{ax}_e2"] = float(np.sum(err[ok] ** 2))
             out[f"{sol}_{ax}_s2"] = float(np.sum(sig[ok] ** 2))
             out[f"{sol}_{ax}_n"] = int(ok.sum())
-    for f in d.iterdir():
-        f.unlink()
     return out
 
 
 @pytest.fixture(scope="module")
-def paper_seeds(tmp_path_factory):
-    import concurrent.futures as cf
-    work = tmp_path_factory.mktemp("paper-seeds")
-    with cf.ThreadPoolExecutor(max_workers=2) as ex:       # the work is in the subprocesses
-        return list(ex.map(lambda s: _paper_seed(s, work), range(1, PAPER_SEEDS + 1)))
+def paper_seeds(mc):
+    """aidnav-montecarlo's per-run figures for the first PAPER_SEEDS seeds
+    (1-20) of the Monte Carlo fixture below (the same runs; simulating them
+    again cost a minute of make test); the figures themselves are checked
+    against this file's own computation on seed 1
+    (test_montecarlo_claim_figures_equal_an_independent_computation)."""
+    _, s, _ = mc
+    runs = s["paper_claims_runs"]["c"]
+    assert len(runs) == MC_RUNS
+    return runs[:PAPER_SEEDS]
+
+
+def test_montecarlo_claim_figures_equal_an_independent_computation(mc, paper):
+    d, _ = paper
+    _, s, _ = mc
+    assert s["seeds"][0] == SEED
+    mine = _paper_figures([d / "mission.lcmlog", d / "vessel.lcmlog"], d / "nav.lcmlog")
+    theirs = s["paper_claims_runs"]["c"][0]
+    assert set(mine) <= set(theirs)
+    for k, v in mine.items():
+        assert theirs[k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+
+
+def test_montecarlo_states_each_claim_over_its_runs(mc):
+    """The tool's verdicts are those of its per-run figures (this file's own
+    pooling) over all MC_RUNS runs, and its table says them."""
+    _, s, out = mc
+    runs = s["paper_claims_runs"]["c"]
+    c = s["paper_claims"]["c"]
+    worst = max(r["filtered_sigma_max_after_m"] for r in runs)
+    assert c["filtered_sigma_below_2m_after_convergence"]["value_m"] == pytest.approx(worst)
+    assert c["smoothed_sigma_never_above_filtered"]["epochs_above"] == sum(r["smoothed_above_filtered"] for r in runs)
+    for sol in ("filtered", "smoothed"):
+        for ax in ("north", "east", "heading"):
+            r, se = rms_ratio(runs, f"{sol}_{ax}")
+            got = c["rms_error_over_rms_sigma"][f"{sol}_{ax}"]
+            assert got["ratio"] == pytest.approx(r, rel=1e-12) and got["se"] == pytest.approx(se, rel=1e-9)
+            assert got["band_z"] == pytest.approx(RATIO_Z) and got["holds"] == (abs(r - 1) <= RATIO_Z * se)
+            verdict = "yes" if got["holds"] else "NO"
+            assert f"| c | {sol} {ax}: RMS error / RMS sigma within 1 +- {got['band_z']:.2f} s.e. | {r:.3f}" in out
+            assert any(line.startswith(f"| c | {sol} {ax}: RMS error") and line.endswith(f"| {verdict} |")
+                       for line in out.splitlines())
+    assert f"The paper's simulated claims (Section V) over the {MC_RUNS} runs" in out
 
 
 def test_paper_filtered_sigma_below_2m_after_convergence(paper_seeds):

@@ -18,6 +18,15 @@ Per axis (north, east, heading) and solution it reports:
                    (Bar-Shalom, Li & Kirubarajan 2001, §5.4); also the
                    fraction of epochs whose run average lies in that band.
 
+The paper's simulated claims (Gade & Jalving, Section V; issue 12) follow,
+pooled over the runs, each with "yes"/"NO": filtered north/east 1-sigma below
+2 m from 120 s after the first epoch; smoothed sigma never above the filtered
+one; smoothed heading sigma (worst run) and RMS more than 10x below the
+compass's; RMS error / RMS sigma per solution and axis within 1 +- 2.64
+standard errors (jackknife over the runs; the six at 95 % family-wise).
+The JSON has them ("paper_claims") and each run's figures
+("paper_claims_runs").
+
 NEES is per axis (1 degree of freedom): nav_t carries the three sigmas but
 not the covariances between them, so a joint 3-dof NEES cannot be formed
 from the published solution.
@@ -151,10 +160,11 @@ def one_run(seed, args, cores, work):
     if args.duration:
         cmd += ["--duration", args.duration]
     _run(cmd + list(args.sim_arg), seed)
-    log = nl.read_logs([mission], ["NAV_TRUTH"])
+    log = nl.read_logs([mission], ["NAV_TRUTH", "HEADING"])
     truth = nl.decode(log, "NAV_TRUTH", aidnav.nav_t)
     if len(truth) == 0:
         raise RunError(f"seed {seed}: {mission}: no NAV_TRUTH")
+    compass = compass_errors(nl.decode(log, "HEADING", aidnav.heading_t), truth, args.model)
     out = {}
     for core, prog in cores.items():
         nav = os.path.join(work, f"nav-{seed}-{core}.lcmlog")
@@ -172,12 +182,127 @@ def one_run(seed, args, cores, work):
             res[sol] = {"utime": e.utime, "north": e.north, "east": e.east, "heading": e.heading,
                         "sigma_north": e.sigma_north, "sigma_east": e.sigma_east,
                         "sigma_heading": e.sigma_heading}
+        res["claims"] = run_claims(res, compass)
         out[core] = res
         if not args.keep:
             os.unlink(nav)
     if not args.keep:
         os.unlink(mission)
     return seed, out
+
+
+# ---------------------------------------------------------------------------
+# The paper's simulated claims (Gade & Jalving, Section V; issue 12), per run
+# and pooled over the runs
+# ---------------------------------------------------------------------------
+SETTLE_S = 120.0          # "after convergence": from 120 s after the first solution epoch
+# RMS ratio band: the six ratios (2 solutions x 3 axes) at 95 % family-wise
+# (Bonferroni, 1 - 0.05/6 each): 1 +- 2.64 jackknife standard errors
+CLAIM_Z = float(stats.norm.ppf(1 - 0.05 / 6 / 2))
+
+
+def compass_errors(heading, truth, model):
+    """The compass's error against the truth (declination applied as the
+    smoother applies it): sum of squares, count, and the model's sigma."""
+    comp = np.mod(heading["heading_rad"] + math.radians(model["declination_deg"]), 2 * np.pi)
+    tt = truth["utime"].astype(np.int64)
+    ce = nl.wrap_pi(comp - nl.interp_angle(tt, truth["heading_rad"], heading["utime"]))
+    ce = ce[np.isfinite(ce)]
+    return {"sq": float(np.sum(ce ** 2)), "n": int(len(ce)),
+            "sigma_rad": math.radians(math.hypot(model["compass_white_sigma_deg"],
+                                                 model["compass_colored_sigma_deg"]))}
+
+
+def run_claims(res, compass):
+    """One run's figures for the claims: the filtered sigma's largest value
+    after SETTLE_S, the epochs where a smoothed sigma exceeds the filtered
+    one, the smoothed heading sigma's mean, the compass's error, and per
+    solution and axis the sums of error^2 and sigma^2 (for the pooled RMS
+    ratio and its jackknife standard error over runs)."""
+    fi, sm = res["filtered"], res["smoothed"]
+    late = (fi["utime"] - fi["utime"][0]) * 1e-6 >= SETTLE_S
+    out = {"filtered_sigma_max_after_m": float(max(fi["sigma_north"][late].max(), fi["sigma_east"][late].max()))
+           if late.any() else None,
+           "smoothed_sigma_heading_mean_rad": float(np.mean(sm["sigma_heading"])),
+           "compass_sigma_rad": compass["sigma_rad"], "compass_sq": compass["sq"], "compass_n": compass["n"]}
+    # sigmas are float64 square roots of P: a relative 1e-12 is rounding
+    same = len(fi["utime"]) == len(sm["utime"]) and np.array_equal(fi["utime"], sm["utime"])
+    out["smoothed_above_filtered"] = (int(sum(np.count_nonzero(sm[k] > fi[k] * (1 + 1e-12))
+                                              for k in ("sigma_north", "sigma_east", "sigma_heading")))
+                                      if same else None)
+    for sol in SOLUTIONS:
+        for ax in AXES:
+            err, sig = res[sol][ax], res[sol]["sigma_" + ax]
+            ok = np.isfinite(err)
+            out[f"{sol}_{ax}_e2"] = float(np.sum(err[ok] ** 2))
+            out[f"{sol}_{ax}_s2"] = float(np.sum(sig[ok] ** 2))
+            out[f"{sol}_{ax}_n"] = int(ok.sum())
+    return out
+
+
+def rms_ratio(runs, key):
+    """RMS error / RMS sigma pooled over the runs, and its standard error
+    from the spread between runs (jackknife over runs: the epochs of one run
+    are strongly correlated, the runs are independent)."""
+    def ratio(rs):
+        return math.sqrt(sum(r[key + "_e2"] for r in rs) / sum(r[key + "_s2"] for r in rs))
+    full, n = ratio(runs), len(runs)
+    if n < 2:
+        return full, None
+    loo = np.array([ratio(runs[:i] + runs[i + 1:]) for i in range(n)])
+    return full, float(math.sqrt((n - 1) / n * np.sum((loo - loo.mean()) ** 2)))
+
+
+def claims(runs):
+    """The paper's simulated claims over the runs of one core: each with its
+    measured figure and whether it holds."""
+    worst = [r["filtered_sigma_max_after_m"] for r in runs if r["filtered_sigma_max_after_m"] is not None]
+    above = [r["smoothed_above_filtered"] for r in runs]
+    sig_ratio = min(r["compass_sigma_rad"] / r["smoothed_sigma_heading_mean_rad"] for r in runs)
+    compass_rms = math.sqrt(sum(r["compass_sq"] for r in runs) / max(1, sum(r["compass_n"] for r in runs)))
+    sm_rms = math.sqrt(sum(r["smoothed_heading_e2"] for r in runs) / max(1, sum(r["smoothed_heading_n"] for r in runs)))
+    out = {"filtered_sigma_below_2m_after_convergence":
+           {"value_m": max(worst) if worst else None, "holds": bool(worst) and max(worst) < 2.0,
+            "settle_s": SETTLE_S},
+           "smoothed_sigma_never_above_filtered":
+           {"epochs_above": None if None in above else int(sum(above)),
+            "holds": None not in above and sum(above) == 0},
+           "smoothed_heading_sigma_10x_below_compass_sigma": {"worst_ratio": sig_ratio, "holds": sig_ratio > 10},
+           "smoothed_heading_rms_10x_below_compass_rms":
+           {"ratio": compass_rms / sm_rms if sm_rms > 0 else None,
+            "holds": sm_rms > 0 and compass_rms / sm_rms > 10},
+           "rms_error_over_rms_sigma": {}}
+    for sol in SOLUTIONS:
+        for ax in AXES:
+            r, se = rms_ratio(runs, f"{sol}_{ax}")
+            out["rms_error_over_rms_sigma"][f"{sol}_{ax}"] = {
+                "ratio": r, "se": se, "band_z": CLAIM_Z,
+                "holds": se is not None and abs(r - 1) <= CLAIM_Z * se}
+    return out
+
+
+def claims_lines(core_claims, n_runs):
+    lines = ["", f"The paper's simulated claims (Section V) over the {n_runs} runs", "",
+             "| core | claim | measured | holds |", "|---|---|---|---|"]
+    yes = lambda b: "yes" if b else "NO"
+    for core, c in core_claims.items():
+        a = c["filtered_sigma_below_2m_after_convergence"]
+        v = "none" if a["value_m"] is None else f"{a['value_m']:.3f} m"
+        lines.append(f"| {core} | filtered sigma < 2 m after {a['settle_s']:.0f} s | largest {v} | {yes(a['holds'])} |")
+        a = c["smoothed_sigma_never_above_filtered"]
+        v = "different epochs" if a["epochs_above"] is None else f"{a['epochs_above']} epochs above"
+        lines.append(f"| {core} | smoothed sigma <= filtered sigma at every epoch | {v} | {yes(a['holds'])} |")
+        a = c["smoothed_heading_sigma_10x_below_compass_sigma"]
+        lines.append(f"| {core} | smoothed heading sigma > 10x below the compass's | worst run "
+                     f"{a['worst_ratio']:.1f}x | {yes(a['holds'])} |")
+        a = c["smoothed_heading_rms_10x_below_compass_rms"]
+        v = "-" if a["ratio"] is None else f"{a['ratio']:.1f}x"
+        lines.append(f"| {core} | smoothed heading RMS > 10x below the compass's | {v} | {yes(a['holds'])} |")
+        for k, a in c["rms_error_over_rms_sigma"].items():
+            se = "-" if a["se"] is None else f"{a['se']:.3f}"
+            lines.append(f"| {core} | {k.replace('_', ' ')}: RMS error / RMS sigma within "
+                         f"1 +- {a['band_z']:.2f} s.e. | {a['ratio']:.3f} (s.e. {se}) | {yes(a['holds'])} |")
+    return lines
 
 
 def chi2_band(n_runs, dof=1, p=0.95):
@@ -424,6 +549,12 @@ def main(argv=None) -> int:
         if not pathlib.Path(prog).is_file():
             print(f"aidnav-montecarlo: {prog}: no such program (run make)", file=sys.stderr)
             return 1
+    from aidnav.report.cli import read_config
+    try:
+        args.model = read_config(args.config)      # the compass's sigma and declination for the claims
+    except nl.LogError as e:
+        print(f"aidnav-montecarlo: {e}", file=sys.stderr)
+        return 2
     out = pathlib.Path(args.out or pathlib.Path("aidnav-montecarlo") / args.scenario)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -472,10 +603,14 @@ def main(argv=None) -> int:
     agree, agree_series = agreement(results, seeds) if len(cores) == 2 else (None, None)
     if agree:
         tab += "\n" + "\n".join(agreement_lines(agree))
+    claim_runs = {core: [results[s][core]["claims"] for s in seeds] for core in cores}
+    core_claims = {core: claims(claim_runs[core]) for core in cores}
+    tab += "\n" + "\n".join(claims_lines(core_claims, n))
     summary = {"scenario": args.scenario, "runs": n, "seeds": seeds, "duration_s": float(dur),
                "sim_args": args.sim_arg, "config": args.config, "cores": list(cores),
                "note": note, "nees_band_95": list(chi2_band(n)),
                "stats": core_stats, "core_agreement": agree,
+               "paper_claims": core_claims, "paper_claims_runs": claim_runs,
                "wall_time_s": round(time.monotonic() - t_start, 1)}
     try:
         with open(out / "montecarlo.json", "w", encoding="utf-8") as f:
