@@ -44,3 +44,18 @@ test-smooth-order: $(BUILD)/tests/test_smooth_order
 
 TEST_SUITES += test-smooth-order
 HELP_LINES += "make~test-smooth-order~the~merge's~reorder~buffer~against~a~sort"
+
+# The direct encoder of the output message (aidnav.nav_t) against lcm-gen's
+# (cmocka, with the sanitizers).
+$(BUILD)/tests/test_smooth_encode: tests/c/test_smooth_encode.c src/smooth/smooth_encode.c \
+    src/smooth/smooth_encode.h $(LCMGEN_STAMP)
+	@mkdir -p $(@D)
+	$(CC) $(TEST_CFLAGS) $(SAN_FLAGS) -Isrc/smooth -I$(LCMGEN_C) -I$(LCM_WHEEL_INC) tests/c/test_smooth_encode.c \
+	    src/smooth/smooth_encode.c $(LCMGEN_C)/aidnav_nav_t.c -o $@ -lcmocka -lm
+
+.PHONY: test-smooth-encode
+test-smooth-encode: $(BUILD)/tests/test_smooth_encode
+	@tests/run_suite.sh test-smooth-encode $(BUILD)/tests/test_smooth_encode
+
+TEST_SUITES += test-smooth-encode
+HELP_LINES += "make~test-smooth-encode~the~direct~nav_t~encoder~against~lcm-gen's"

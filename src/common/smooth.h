@@ -138,6 +138,9 @@ typedef struct {
     uint64_t corrupt_spans, corrupt_bytes; /* bad spans in all logs */
     int nchan;
     smooth_chan_count_t chan[SMOOTH_MAX_CHANNELS];
+    /* chan[] index + 1 of each input kind's and output channel's name once
+     * counted (0: not yet): their events skip the search by name */
+    int kind_chan[SK_N], output_chan[4];
     uint64_t chan_other;                   /* events of channels beyond the table */
     int wrong_type_reported[SMOOTH_MAX_LOGS][SK_N];
     char err[1400];

@@ -217,16 +217,22 @@ int smooth_merge_open(smooth_merge_t *m, int nlogs, const char *const *paths,
 
 /* (name: len bytes and its NUL; the table's names are NUL-padded buffers
  * of LCMLOG_CHANNEL_MAX + 1 >= len + 1 bytes) */
-static void count_channel(smooth_merge_t *m, const char *name, uint32_t len)
+static void count_channel(smooth_merge_t *m, const char *name, uint32_t len, int *hint)
 {
+    if (hint && *hint) {
+        m->chan[*hint - 1].count++;
+        return;
+    }
     for (int i = 0; i < m->nchan; i++)
         if (m->chan[i].name[0] == name[0] && memcmp(m->chan[i].name, name, len + 1u) == 0) {
             m->chan[i].count++;
+            if (hint) *hint = i + 1;
             return;
         }
     if (m->nchan < SMOOTH_MAX_CHANNELS) {
         snprintf(m->chan[m->nchan].name, sizeof m->chan[0].name, "%s", name);
         m->chan[m->nchan++].count = 1;
+        if (hint) *hint = m->nchan;
     } else {
         m->chan_other++;
     }
@@ -243,7 +249,8 @@ static int decode_event(smooth_merge_t *m, int li, const lcmlog_event_t *ev, smo
         size_t j;
         for (j = 0; j < sizeof output_channels / sizeof output_channels[0]; j++)
             if (strcmp(ev->channel, output_channels[j]) == 0) break;
-        count_channel(m, ev->channel, ev->channel_len);
+        count_channel(m, ev->channel, ev->channel_len,
+                      j < sizeof output_channels / sizeof output_channels[0] ? &m->output_chan[j] : NULL);
         if (j < sizeof output_channels / sizeof output_channels[0]) m->ignored_events++;
         else m->unknown_events++;
         if (!ev->data) m->large_events++;
@@ -285,7 +292,7 @@ static int decode_event(smooth_merge_t *m, int li, const lcmlog_event_t *ev, smo
         lcmlog_reject(m->log[li], why);
         return 0;
     }
-    count_channel(m, ev->channel, ev->channel_len);
+    count_channel(m, ev->channel, ev->channel_len, &m->kind_chan[k]);
     smooth_raw_t raw;
     int r = smooth_decode(k, ev->data, (int)ev->data_len, &raw);
     if (r != (int)ev->data_len) {     /* cannot happen after the checks above */

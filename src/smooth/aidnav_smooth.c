@@ -38,6 +38,7 @@
 #include <lcm/eventlog.h>
 
 #include "aidnav_nav_t.h"
+#include "smooth_encode.h"
 #include "aidnav_store_file.h"
 #include "navd_records.h"
 
@@ -266,16 +267,33 @@ static void fill_nav(aidnav_nav_t *m, const run_t *r, int8_t kind, const smooth_
     m->flags = (int32_t)e->flags;
 }
 
-/* The output log, created by liblcm (lcm_eventlog_create) and written with
- * one buffered fwrite per event: the bytes lcm_eventlog_write_event writes
- * (sync word, eventnum = the log's count, timestamp, lengths, channel,
- * data; big-endian), without its seven small stdio calls per event. */
+/* The output log, created by liblcm (lcm_eventlog_create), its events
+ * encoded straight into one 1 MB buffer (the bytes lcm_eventlog_write_event
+ * writes: sync word, eventnum = the log's count, timestamp, lengths,
+ * channel, data; big-endian; the nav_t from its wire layout,
+ * smooth_encode.h) and written 1 MB at a time (stdio unbuffered: no second
+ * copy). */
+#define OUT_BUF (1u << 20)
+static uint8_t outbuf[OUT_BUF];
+static size_t outlen;
+static int nav_direct = -1;        /* smooth_encode_nav's layout holds (-1: not yet asked) */
+
 static lcm_eventlog_t *out_log_create(const char *path)
 {
-    static char outbuf[1 << 20];
     lcm_eventlog_t *l = lcm_eventlog_create(path, "w");
-    if (l) setvbuf(l->f, outbuf, _IOFBF, sizeof outbuf);
+    if (l) setvbuf(l->f, NULL, _IONBF, 0);
+    outlen = 0;
+    if (nav_direct < 0) nav_direct = smooth_encode_nav_layout_ok();
     return l;
+}
+
+/* The buffered events to the file: 0, or -1 (errno set). */
+static int out_flush(run_t *r)
+{
+    size_t n = outlen;
+    outlen = 0;
+    if (n && fwrite(outbuf, 1, n, r->log->f) != n) return -1;
+    return 0;
 }
 
 static void put_be(uint8_t *p, uint64_t v, int n)
@@ -283,32 +301,32 @@ static void put_be(uint8_t *p, uint64_t v, int n)
     for (int i = n - 1; i >= 0; i--, v >>= 8) p[i] = (uint8_t)v;
 }
 
-static int write_nav(run_t *r, const char *channel, int idx, const aidnav_nav_t *m)
+static int write_nav(run_t *r, const char *channel, size_t cl, int idx, const aidnav_nav_t *m)
 {
-    uint8_t buf[LCMLOG_HEADER + 32 + 256];
-    const size_t cl = strlen(channel);
-    int n = cl <= 32 ? aidnav_nav_t_encode(buf + LCMLOG_HEADER + cl, 0, 256, m) : -1;
-    if (n >= 0) {
-        put_be(buf, LCMLOG_SYNC, 4);
-        put_be(buf + 4, (uint64_t)r->log->eventcount, 8);
-        put_be(buf + 12, (uint64_t)m->utime, 8);
-        put_be(buf + 20, cl, 4);
-        put_be(buf + 24, (uint64_t)n, 4);
-        memcpy(buf + LCMLOG_HEADER, channel, cl);
-    }
-#if defined(__GLIBC__)
-    /* (one thread writes the output log: no stdio lock per event) */
-    if (n < 0 || fwrite_unlocked(buf, LCMLOG_HEADER + cl + (size_t)n, 1, r->log->f) != 1) {
-#else
-    if (n < 0 || fwrite(buf, LCMLOG_HEADER + cl + (size_t)n, 1, r->log->f) != 1) {
-#endif
-        snprintf(r->err, sizeof r->err, "%s: write error: %s", r->out_tmp, strerror(errno));
+    if (cl > 32 || (OUT_BUF - outlen < LCMLOG_HEADER + 32 + 256 && out_flush(r) != 0)) {
+        snprintf(r->err, sizeof r->err, "%s: write error: %s", r->out_tmp,
+                 cl > 32 ? "channel name too long" : strerror(errno));
         return -1;
     }
+    uint8_t *buf = outbuf + outlen;
+    int n = nav_direct ? smooth_encode_nav(buf + LCMLOG_HEADER + cl, m)
+                       : aidnav_nav_t_encode(buf + LCMLOG_HEADER + cl, 0, 256, m);
+    if (n < 0) {
+        snprintf(r->err, sizeof r->err, "%s: cannot encode a nav_t", r->out_tmp);
+        return -1;
+    }
+    put_be(buf, LCMLOG_SYNC, 4);
+    put_be(buf + 4, (uint64_t)r->log->eventcount, 8);
+    put_be(buf + 12, (uint64_t)m->utime, 8);
+    put_be(buf + 20, cl, 4);
+    put_be(buf + 24, (uint64_t)n, 4);
+    memcpy(buf + LCMLOG_HEADER, channel, cl);
+    outlen += LCMLOG_HEADER + cl + (size_t)n;
     r->log->eventcount++;
     r->written[idx]++;
     return 0;
 }
+#define WRITE_NAV(r, ch, idx, m) write_nav(r, ch, sizeof ch - 1, idx, m)
 
 /* Epoch from the filtered solution (+ side) or the dead reckoning. */
 static void epoch_from_solution(smooth_epoch_t *e, const aidnav_solution_t *s,
@@ -377,7 +395,7 @@ static int emit_smoothed(run_t *r, const smooth_epoch_t *e)
 {
     aidnav_nav_t m;
     fill_nav(&m, r, 2, e);
-    if (write_nav(r, "NAV_SMOOTHED", 2, &m) != 0) return -1;
+    if (WRITE_NAV(r, "NAV_SMOOTHED", 2, &m) != 0) return -1;
     if (smooth_export_epoch(&r->x, e) != 0) {
         snprintf(r->err, sizeof r->err, "%s", r->x.err);
         return -1;
@@ -463,9 +481,9 @@ static int on_smoothed(void *ctx, const aidnav_solution_t *s)
     }
     aidnav_nav_t m;
     fill_nav(&m, r, 0, &dr);
-    if (write_nav(r, "NAV_DEADRECKON", 0, &m) != 0) return 1;
+    if (WRITE_NAV(r, "NAV_DEADRECKON", 0, &m) != 0) return 1;
     fill_nav(&m, r, 1, &fi);
-    if (write_nav(r, "NAV_FILTERED", 1, &m) != 0) return 1;
+    if (WRITE_NAV(r, "NAV_FILTERED", 1, &m) != 0) return 1;
     if (r->grid_us == 0 && emit_smoothed(r, &sm) != 0) return 1;
     r->prev = sm;
     r->have_prev = 1;
@@ -535,8 +553,9 @@ static int fail(run_t *r, smooth_merge_t *m, int keep, const char *msg)
 
 static int close_outputs(run_t *r)
 {
+    int werr = out_flush(r) != 0;
     fflush(r->log->f);
-    int werr = ferror(r->log->f);
+    werr |= ferror(r->log->f);
     lcm_eventlog_destroy(r->log);
     r->log = NULL;
     if (werr) {

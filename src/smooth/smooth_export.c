@@ -206,6 +206,29 @@ static char *put_fixed(char *p, double v, int dec)
     return p;
 }
 
+/* Decimal integers, as printf's %llu / %lld (the CSV's utime and flags:
+ * two sprintf calls were a fifth of its formatting time). */
+static char *put_u64(char *p, unsigned long long u)
+{
+    char tmp[24];
+    int k = 0;
+    do {
+        tmp[k++] = (char)('0' + u % 10);
+        u /= 10;
+    } while (u);
+    while (k > 0) *p++ = tmp[--k];
+    return p;
+}
+
+static char *put_i64(char *p, int64_t v)
+{
+    if (v < 0) {
+        *p++ = '-';
+        return put_u64(p, 0ull - (unsigned long long)v);
+    }
+    return put_u64(p, (unsigned long long)v);
+}
+
 static double wrap_pi(double a)
 {
     a = fmod(a + M_PI, 2.0 * M_PI);
@@ -219,7 +242,7 @@ int smooth_export_epoch(smooth_export_t *x, const smooth_epoch_t *e)
     if (x->fcsv) {
         /* resolution: 1e-9 deg (0.1 mm), 0.1 mm, 1e-7 rad, 1e-11 rad/s */
         char line[512], *p = line;
-        p += sprintf(p, "%" PRId64, e->utime);
+        p = put_i64(p, e->utime);
         const double v[15] = {lat, lon, e->depth, e->north, e->east, e->heading, e->roll,
                               e->pitch, e->sigma_north, e->sigma_east, e->sigma_heading,
                               e->compass_error, e->gyro_error, e->fix_error_north,
@@ -229,7 +252,9 @@ int smooth_export_epoch(smooth_export_t *x, const smooth_epoch_t *e)
             *p++ = ',';
             p = put_fixed(p, v[i], dec[i]);
         }
-        p += sprintf(p, ",%" PRIu32 "\n", e->flags);
+        *p++ = ',';
+        p = put_u64(p, e->flags);
+        *p++ = '\n';
         FWRITE(line, 1, (size_t)(p - line), x->fcsv);
     }
     if (x->fsbet) {
