@@ -7,6 +7,10 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <stdint.h>
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 #define LOG_2PI 1.8378770664093454836   /* log(2 pi) */
 
@@ -19,6 +23,24 @@ const char *bnd_status_str(int st)
     case BND_E_STATE: return "call out of order";
     default: return aidnav_status_str((aidnav_status_t)st);
     }
+}
+
+/* Large arrays (the epochs, the memory store: 160 and 300 bytes an epoch)
+ * in transparent huge pages where the kernel offers them on request
+ * (THP "madvise" mode): one fault per 2 MiB instead of per 4 KiB page,
+ * which numpy asks for its own arrays too (issue 15: the page faults of the
+ * epoch array were about a tenth of a 1e6-epoch run).  Advice only: a
+ * refusal changes nothing. */
+static void advise_huge(void *p, size_t bytes)
+{
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+    const uintptr_t h = (uintptr_t)2 << 20;
+    uintptr_t a = ((uintptr_t)p + h - 1) & ~(h - 1), e = ((uintptr_t)p + bytes) & ~(h - 1);
+    if (e > a) (void)madvise((void *)a, e - a, MADV_HUGEPAGE);
+#else
+    (void)p;
+    (void)bytes;
+#endif
 }
 
 /* ---- storage ------------------------------------------------------------ */
@@ -100,6 +122,7 @@ static int store_room(bnd_t *b)
     cap = 2 * b->mem.capacity;
     if (cap < need) cap = need;
     if (!(p = realloc(b->mem.buf, cap))) return BND_E_NOMEM;
+    advise_huge(p, cap);
     b->mem.buf = p;
     b->mem.capacity = cap;
     return 0;
@@ -113,9 +136,24 @@ static int grow(void **arr, size_t *cap, size_t want, size_t size)
     c = *cap ? 2 * *cap : 1024;
     while (c < want) c *= 2;
     if (!(p = realloc(*arr, c * size))) return BND_E_NOMEM;
+    advise_huge(p, c * size);
     *arr = p;
     *cap = c;
     return 0;
+}
+
+/* Room for `want` elements reserved at once, before they are written: a
+ * fresh allocation, advised into huge pages before its first touch (grow's
+ * doublings copy what they move into pages faulted one by one).  Best
+ * effort: on failure the array grows as it fills. */
+static void reserve(void **arr, size_t *cap, size_t want, size_t size)
+{
+    void *p;
+    if (want <= *cap || want > SIZE_MAX / size) return;
+    if (!(p = realloc(*arr, want * size))) return;
+    advise_huge(p, want * size);
+    *arr = p;
+    *cap = want;
 }
 
 /* ---- session ------------------------------------------------------------ */
@@ -165,6 +203,20 @@ void bnd_release(void *p) { free(p); }
 static void fill_epoch(const bnd_t *b, bnd_epoch_t *e)
 {
     aidnav_solution_t s;
+    if (b->smooth_in_place && b->keep_epochs) {
+        /* the smoothed epochs overwrite these (on_smoothed): only what they
+         * keep of the filtered epoch is taken (the step's time, the held
+         * values, the segment), not the solution and its latitude and
+         * longitude (issue 15: aidnav_solution was 5 % of the run) */
+        memset(e, 0, sizeof *e);
+        e->utime = b->nav.t_step;  /* aidnav_solution's utime */
+        e->depth = b->nav.depth;
+        e->roll = b->nav.roll;
+        e->pitch = b->nav.pitch;
+        e->segment = b->segment;
+        e->depth_known = aidnav_counters(&b->nav)->depth > 0;
+        return;
+    }
     aidnav_solution(&b->nav, &s);
     memset(e, 0, sizeof *e);
     e->utime = s.utime;
@@ -469,6 +521,7 @@ int bnd_run(bnd_t *b, const bnd_inputs_t *in, int smooth, int skip_errors, bnd_r
 {
     size_t n[BND_NKIND], pos[BND_NKIND];
     int64_t tnext[BND_NKIND];      /* utime of each kind's next sample */
+    int act[BND_NKIND], na;
     int k, r;
     memset(out, 0, sizeof *out);
     n[BND_ATTITUDE] = in->attitude ? in->n_attitude : 0;
@@ -488,15 +541,24 @@ int bnd_run(bnd_t *b, const bnd_inputs_t *in, int smooth, int skip_errors, bnd_r
                 return BND_E_UNSORTED;
             }
     }
+    /* every epoch starts with a sample: at most one epoch per sample (the
+     * address space reserved; only the pages the epochs fill are touched) */
+    if (b->keep_epochs)
+        reserve((void **)&b->ep, &b->cap_ep,
+                b->nep + n[0] + n[1] + n[2] + n[3] + n[4] + 1, sizeof(bnd_epoch_t));
     for (k = 0; k < BND_NKIND; k++) tnext[k] = n[k] ? utime_of(in, k, 0) : INT64_MAX;
+    /* the kinds with samples left, in kind order (a kind leaves when done) */
+    for (k = 0, na = 0; k < BND_NKIND; k++)
+        if (n[k]) act[na++] = k;
     for (;;) {
-        int best = -1;
+        int best = -1, j, ja = 0;
         int64_t tb = INT64_MAX;
         /* (utime, kind, index): the first kind with the smallest utime */
-        for (k = 0; k < BND_NKIND; k++)
-            if (pos[k] < n[k] && (best < 0 || tnext[k] < tb)) {
-                best = k;
-                tb = tnext[k];
+        for (j = 0; j < na; j++)
+            if (best < 0 || tnext[act[j]] < tb) {
+                best = act[j];
+                ja = j;
+                tb = tnext[best];
             }
         if (best < 0) break;
         r = feed(b, in, best, pos[best]);
@@ -516,7 +578,13 @@ int bnd_run(bnd_t *b, const bnd_inputs_t *in, int smooth, int skip_errors, bnd_r
             }
         }
         pos[best]++;
-        tnext[best] = pos[best] < n[best] ? utime_of(in, best, pos[best]) : INT64_MAX;
+        if (pos[best] < n[best]) {
+            tnext[best] = utime_of(in, best, pos[best]);
+        } else {
+            tnext[best] = INT64_MAX;
+            for (j = ja; j + 1 < na; j++) act[j] = act[j + 1];
+            na--;
+        }
         out->samples++;
         continue;
     stop:
