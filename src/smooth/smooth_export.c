@@ -168,40 +168,76 @@ static void put_le(FILE *f, const double *v, int n)
  * integer.  Ties can round differently from printf's exact-binary rounding
  * in the last digit; the CSV is defined by this function.  Values too large
  * for the integer path and non-finite ones go through snprintf.
+ * The rounding is llround's (halves away from zero) computed inline: below
+ * 9e15 < 2^53 the truncation and the remainder sc - trunc(sc) are exact.
+ * The digits go straight to their places, two at a time: the integer part
+ * (at least one digit), then exactly `dec` decimals (issue 17: the
+ * digit-by-digit copies were the CSV's largest cost).
  */
+static const char d2[] = "00010203040506070809101112131415161718192021222324252627282930313233343536373839"
+                         "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
+                         "8081828384858687888990919293949596979899";
+
 static char *put_fixed(char *p, double v, int dec)
 {
     static const double p10[] = {1, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12};
+    static const unsigned long long p10u[] = {1ull, 10ull, 100ull, 1000ull, 10000ull, 100000ull,
+                                              1000000ull, 10000000ull, 100000000ull, 1000000000ull,
+                                              10000000000ull, 100000000000ull, 1000000000000ull,
+                                              10000000000000ull, 100000000000000ull,
+                                              1000000000000000ull, 10000000000000000ull};
     double sc = v * p10[dec];
     if (!isfinite(sc) || fabs(sc) >= 9e15) return p + sprintf(p, "%.*f", dec, v);
-    long long n = llround(sc);
+    long long n = (long long)sc;   /* truncated toward zero, exact */
+    const double rest = sc - (double)n;
+    if (rest >= 0.5) n++;
+    else if (rest <= -0.5) n--;
     if (n < 0) {
         *p++ = '-';
         n = -n;
     } else if (n == 0 && signbit(v) && sc <= -0.5) {
         *p++ = '-';
     }
-    /* the digits, least significant first, two at a time (k > dec: a
-     * leading zero before the point) */
-    static const char d2[] = "00010203040506070809101112131415161718192021222324252627282930313233343536373839"
-                             "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
-                             "8081828384858687888990919293949596979899";
-    char tmp[24];
-    int k = 0;
-    unsigned long long u = (unsigned long long)n;
-    while (u >= 100) {
-        const unsigned r = (unsigned)(u % 100);
-        u /= 100;
-        tmp[k++] = d2[2 * r + 1];
-        tmp[k++] = d2[2 * r];
+    const unsigned long long u = (unsigned long long)n;
+    unsigned long long ip = u / p10u[dec], fp = u % p10u[dec];
+    int nd = 1;
+    while (nd < 16 && ip >= p10u[nd]) nd++;
+    char *q = p + nd;
+    p = q;
+    while (ip >= 100) {
+        const unsigned r = (unsigned)(ip % 100);
+        ip /= 100;
+        q -= 2;
+        memcpy(q, d2 + 2 * r, 2);
     }
-    tmp[k++] = (char)('0' + u % 10);
-    if (u >= 10) tmp[k++] = (char)('0' + u / 10);
-    while (k <= dec) tmp[k++] = '0';
-    while (k > dec) *p++ = tmp[--k];
+    if (ip >= 10) {
+        q -= 2;
+        memcpy(q, d2 + 2 * ip, 2);
+    } else {
+        *--q = (char)('0' + ip);
+    }
     if (dec > 0) {
         *p++ = '.';
-        while (k > 0) *p++ = tmp[--k];
+        q = p + dec;
+        p = q;
+        int k = dec;
+        if (k > 8) {              /* the last 8 decimals in 32-bit arithmetic */
+            uint32_t lo = (uint32_t)(fp % 100000000u);
+            fp /= 100000000u;
+            for (int i = 0; i < 4; i++) {
+                q -= 2;
+                memcpy(q, d2 + 2 * (lo % 100), 2);
+                lo /= 100;
+            }
+            k -= 8;
+        }
+        uint32_t f32 = (uint32_t)fp;   /* < 10^8 */
+        for (; k >= 2; k -= 2) {
+            q -= 2;
+            memcpy(q, d2 + 2 * (f32 % 100), 2);
+            f32 /= 100;
+        }
+        if (k) *--q = (char)('0' + f32);
     }
     return p;
 }
@@ -210,14 +246,21 @@ static char *put_fixed(char *p, double v, int dec)
  * two sprintf calls were a fifth of its formatting time). */
 static char *put_u64(char *p, unsigned long long u)
 {
-    char tmp[24];
-    int k = 0;
-    do {
-        tmp[k++] = (char)('0' + u % 10);
-        u /= 10;
-    } while (u);
-    while (k > 0) *p++ = tmp[--k];
-    return p;
+    char tmp[24], *q = tmp + sizeof tmp;
+    while (u >= 100) {
+        q -= 2;
+        memcpy(q, d2 + 2 * (u % 100), 2);
+        u /= 100;
+    }
+    if (u >= 10) {
+        q -= 2;
+        memcpy(q, d2 + 2 * u, 2);
+    } else {
+        *--q = (char)('0' + u);
+    }
+    const size_t n = (size_t)(tmp + sizeof tmp - q);
+    memcpy(p, q, n);
+    return p + n;
 }
 
 static char *put_i64(char *p, int64_t v)
