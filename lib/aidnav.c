@@ -60,24 +60,32 @@ static double wrap_2pi(double a)
     return a;
 }
 
-/* WGS-84 meridian (M) and prime-vertical (N) radii of curvature. */
-static void radii(double lat, double *RM, double *RN)
+/* WGS-84 meridian (M) and prime-vertical (N) radii of curvature at the
+ * latitude whose sine is s. */
+static void radii_s(double s, double *RM, double *RN)
 {
-    double s, w, sw;
-    aidnav_sincos(lat, &s, NULL);
+    double w, sw;
     w = 1.0 - WGS84_E2 * s * s;
     sw = sqrt(w);
     *RN = WGS84_A / sw;
     *RM = WGS84_A * (1.0 - WGS84_E2) / (w * sw);
 }
 
-/* R_nb = Rz(psi) Ry(theta) Rx(phi) (ZYX Euler, §2). */
-static void rot_nb(double phi, double theta, double psi, double R[3][3])
+static void radii(double lat, double *RM, double *RN)
 {
-    double cf, sf, ct, st, cp, sp;
-    aidnav_sincos(phi, &sf, &cf);
-    aidnav_sincos(theta, &st, &ct);
-    aidnav_sincos(psi, &sp, &cp);
+    double s;
+    aidnav_sincos(lat, &s, NULL);
+    radii_s(s, RM, RN);
+}
+
+/* R_nb = Rz(psi) Ry(theta) Rx(phi) (ZYX Euler, §2), from the sine and
+ * cosine of each angle (sc[0] = sin, sc[1] = cos): the navigator holds
+ * those of roll, pitch and compass heading, computed once per sample. */
+static void rot_nb(const double phi_sc[2], const double theta_sc[2], const double psi_sc[2],
+                   double R[3][3])
+{
+    const double sf = phi_sc[0], cf = phi_sc[1], st = theta_sc[0], ct = theta_sc[1];
+    const double sp = psi_sc[0], cp = psi_sc[1];
     R[0][0] = cp * ct;
     R[0][1] = cp * st * sf - sp * cf;
     R[0][2] = cp * st * cf + sp * sf;
@@ -190,6 +198,9 @@ aidnav_status_t aidnav_init(aidnav_t *nav, const aidnav_config_t *cfg,
     /* chi-square quantile for 2 degrees of freedom: -2 ln(1 - p) */
     nav->gate_threshold = -2.0 * log1p(-cfg->gate_probability);
     nav->t_prev = INT64_MIN;
+    aidnav_sincos(nav->roll, &nav->sc_roll[0], &nav->sc_roll[1]);
+    aidnav_sincos(nav->pitch, &nav->sc_pitch[0], &nav->sc_pitch[1]);
+    aidnav_sincos(nav->heading_c, &nav->sc_heading_c[0], &nav->sc_heading_c[1]);
     return AIDNAV_OK;
 }
 
@@ -287,6 +298,17 @@ static aidnav_status_t write_pending(const aidnav_t *nav)
     return AIDNAV_OK;
 }
 
+/* The filter's prediction over the pending step, from its user bytes (the
+ * same matrices as the RTS pass rebuilds); F, Q, u and F P in the
+ * navigator's workspace, not on the stack. */
+static void predict_step(aidnav_t *nav)
+{
+    step_matrices(&nav->mc, &nav->cache, nav->step_user, &nav->ws.step.F, nav->ws.step.Q,
+                  nav->ws.step.u);
+    lkf_predict_ws(&nav->kf, &nav->ws.step.F, nav->ws.step.Q, nav->ws.step.u,
+                   nav->ws.step.G);   /* inputs finite by construction */
+}
+
 /*
  * §5a: widen the covariance of p_N, p_E, psi by add[] (rounded to float, as
  * the record keeps it) as a zero-length step of its own: the pending step
@@ -299,8 +321,6 @@ static aidnav_status_t write_pending(const aidnav_t *nav)
  */
 static void inflate(aidnav_t *nav, const double add[3], uint32_t why)
 {
-    lkf_sparse_t F;
-    double Q[LKF_NPACK(NAV7_N)], u[NAV7_N];
     float a[3];
     int i;
     for (i = 0; i < 3; i++) a[i] = (float)add[i];
@@ -325,8 +345,7 @@ static void inflate(aidnav_t *nav, const double add[3], uint32_t why)
         nav->kf = nav->pre[nav->n_pre - 1].kf;
     }
     user_encode(nav->step_user, a, 0, why, 0);
-    step_matrices(&nav->mc, &nav->cache, nav->step_user, &F, Q, u);
-    lkf_predict(&nav->kf, &F, Q, u);
+    predict_step(nav);
 }
 
 /* ---- computed quantities (§2, §3) --------------------------------------- */
@@ -335,7 +354,7 @@ static void update_velocity(aidnav_t *nav)
 {
     double R[3][3];
     int i;
-    rot_nb(nav->roll, nav->pitch, nav->heading_c, R);
+    rot_nb(nav->sc_roll, nav->sc_pitch, nav->sc_heading_c, R);
     for (i = 0; i < 2; i++)
         nav->v_n[i] = R[i][0] * nav->vel_b[0] + R[i][1] * nav->vel_b[1] +
                       R[i][2] * nav->vel_b[2];
@@ -343,7 +362,7 @@ static void update_velocity(aidnav_t *nav)
 
 static void update_psi_dot(aidnav_t *nav)
 {
-    double R[3][3], w_in[3], w_nb[3], RM, RN, sL, cL, sr, cr, cpt;
+    double R[3][3], w_in[3], w_nb[3], RM, RN, sL, cL, sc_psi[2];
     const double L = nav->origin_lat + nav->p_dr[0] / nav->RM0;
     const double h = -nav->depth;
     int i;
@@ -351,19 +370,18 @@ static void update_psi_dot(aidnav_t *nav)
         nav->psi_dot = 0.0;
         return;
     }
-    radii(L, &RM, &RN);
     aidnav_sincos(L, &sL, &cL);
+    radii_s(sL, &RM, &RN);
     /* w_in = w_ie + w_en (NED); tan L as sin L / cos L (|L| < pi/2) */
     w_in[0] = OMEGA_E * cL + nav->v_n[1] / (RN + h);
     w_in[1] = -nav->v_n[0] / (RM + h);
     w_in[2] = -OMEGA_E * sL - nav->v_n[1] * (sL / cL) / (RN + h);
-    rot_nb(nav->roll, nav->pitch, nav->psi_g, R);
+    aidnav_sincos(nav->psi_g, &sc_psi[0], &sc_psi[1]);
+    rot_nb(nav->sc_roll, nav->sc_pitch, sc_psi, R);
     /* w_nb = w_ib - R_nb' w_in */
     for (i = 0; i < 3; i++)
         w_nb[i] = nav->rate[i] - (R[0][i] * w_in[0] + R[1][i] * w_in[1] + R[2][i] * w_in[2]);
-    aidnav_sincos(nav->roll, &sr, &cr);
-    aidnav_sincos(nav->pitch, NULL, &cpt);
-    nav->psi_dot = (w_nb[1] * sr + w_nb[2] * cr) / cpt;
+    nav->psi_dot = (w_nb[1] * nav->sc_roll[0] + w_nb[2] * nav->sc_roll[1]) / nav->sc_pitch[1];
 }
 
 static uint32_t attitude_flag(const aidnav_t *nav, int64_t t)
@@ -420,8 +438,6 @@ static aidnav_status_t step_prepare(const aidnav_t *nav, int64_t t)
 /* After integrate(nav, t): propagate the filter to t (the new pending step). */
 static void step_commit(aidnav_t *nav, int64_t t)
 {
-    lkf_sparse_t F;
-    double Q[LKF_NPACK(NAV7_N)], u[NAV7_N];
     float du[3];
     const int64_t dt_us = t - nav->t_step;
     const double dt = (double)dt_us * 1e-6;
@@ -475,8 +491,7 @@ static void step_commit(aidnav_t *nav, int64_t t)
     nav->count.steps++;
     nav->n_pre = 0;                   /* written by step_prepare */
     user_encode(nav->step_user, du, dt_us, nl16, 0);
-    step_matrices(&nav->mc, &nav->cache, nav->step_user, &F, Q, u);
-    lkf_predict(&nav->kf, &F, Q, u);   /* inputs finite by construction */
+    predict_step(nav);
 
     nav->t_step = t;
     nav->nolock_step = 0.0;
@@ -547,6 +562,8 @@ aidnav_status_t aidnav_attitude(aidnav_t *nav, const aidnav_attitude_in_t *s)
     sample_advance(nav, S_ATT, s->utime, step);
     nav->roll = s->roll;
     nav->pitch = s->pitch;
+    aidnav_sincos(nav->roll, &nav->sc_roll[0], &nav->sc_roll[1]);
+    aidnav_sincos(nav->pitch, &nav->sc_pitch[0], &nav->sc_pitch[1]);
     for (i = 0; i < 3; i++) nav->rate[i] = s->rate[i];
     nav->have_attitude = 1;
     nav->t_attitude = s->utime;
@@ -618,6 +635,7 @@ aidnav_status_t aidnav_heading_r(aidnav_t *nav, const aidnav_heading_in_t *s,
     if ((st = sample_check(nav, S_HEAD, s->utime, 1, &step)) != AIDNAV_OK) return st;
     sample_advance(nav, S_HEAD, s->utime, step);
     nav->heading_c = wrap_2pi(s->heading + nav->cfg.declination);
+    aidnav_sincos(nav->heading_c, &nav->sc_heading_c[0], &nav->sc_heading_c[1]);
     nav->have_heading = 1;
     nav->count.heading++;
     update_velocity(nav);
@@ -652,7 +670,7 @@ static void fix_local(const aidnav_t *nav, const aidnav_fix_in_t *s, double lat0
     p[0] = (s->latitude - lat0) * RM0;
     p[1] = wrap_pi(s->longitude - lon0) * RN0 * c0;
     /* transponder at p + R_nb r_tp (§6), with held attitude and compass */
-    rot_nb(nav->roll, nav->pitch, nav->heading_c, R);
+    rot_nb(nav->sc_roll, nav->sc_pitch, nav->sc_heading_c, R);
     for (i = 0; i < 2; i++) p[i] -= R[i][0] * r[0] + R[i][1] * r[1] + R[i][2] * r[2];
     slant = s->slant_range > 0.0 ? s->slant_range
             : s->depth > 0.0     ? s->depth
@@ -664,6 +682,11 @@ static void fix_local(const aidnav_t *nav, const aidnav_fix_in_t *s, double lat0
     sw[1] = s->sigma_east > 0.0 ? s->sigma_east : sig;
 }
 
+/* (Not inlined into aidnav_fix: its x0, P0 would stay in aidnav_fix's
+ * frame under every later update.) */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
 static aidnav_status_t initialise(aidnav_t *nav, const aidnav_fix_in_t *s,
                                   aidnav_fix_result_t *res)
 {
@@ -800,10 +823,10 @@ void aidnav_to_latlon(const aidnav_t *nav, double north, double east,
 }
 
 static void fill_solution(const aidnav_t *nav, int64_t t, const double *x,
-                          const double *Pm /* LKF_NMAX x LKF_NMAX */, uint32_t flags,
-                          aidnav_solution_t *o)
+                          const double *Pm /* rows `stride` doubles apart */, int stride,
+                          uint32_t flags, aidnav_solution_t *o)
 {
-#define P(i, j) Pm[(i) * LKF_NMAX + (j)]
+#define P(i, j) Pm[(i) * stride + (j)]
     memset(o, 0, sizeof *o);
     o->utime = t;
     o->north = x[NAV7_PN];
@@ -868,7 +891,7 @@ aidnav_status_t aidnav_solution(const aidnav_t *nav, aidnav_solution_t *out)
         memcpy(&w, nav->pre[i].user + 12, 8);
         flags = epoch_flags(flags, (uint32_t)(w >> 56));
     }
-    fill_solution(nav, nav->t_step, nav->kf.x, &nav->kf.P[0][0], flags, out);
+    fill_solution(nav, nav->t_step, nav->kf.x, &nav->kf.P[0][0], LKF_NMAX, flags, out);
     return AIDNAV_OK;
 }
 
@@ -937,49 +960,53 @@ aidnav_status_t aidnav_finish(aidnav_t *nav)
     return AIDNAV_OK;
 }
 
-aidnav_status_t aidnav_smooth(aidnav_t *nav, aidnav_solution_fn cb, void *ctx)
+/* The smoothed records forward, as solutions through cb: utime from the
+ * step lengths.  A solution is held until the next record shows it is not
+ * superseded by an inflation record of its own time (§5a); those merge
+ * their flags.  (A frame of its own, not under lkf_smooth's.) */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static aidnav_status_t deliver(const aidnav_t *nav, aidnav_solution_fn cb, void *ctx)
 {
     aidnav_solution_t sol;
-    double x[NAV7_N], Pf[NAV7_N * NAV7_N], P[LKF_NMAX][LKF_NMAX];
+    double x[NAV7_N], P[NAV7_N * NAV7_N];
     uint8_t ub[AIDNAV_USER_BYTES];
-    int64_t t;
+    int64_t t = nav->t_init;
     uint64_t k;
-    lkf_status_t ls;
-    int i, j;
-    if (!nav || !cb) return AIDNAV_E_ARG;
-    if (!nav->finished || nav->smoothed) return AIDNAV_E_ARG;
     memset(&sol, 0, sizeof sol);
-    ls = lkf_smooth(&nav->rts, &nav->store, NAV7_N, AIDNAV_USER_BYTES,
-                    nav->count.steps, rts_transition, nav);
-    nav->smoothed = 1;
-    if (ls == LKF_E_STORAGE) return AIDNAV_E_STORAGE;
-    if (ls != LKF_OK) return AIDNAV_E_NUMERIC;
-    /* Forward over the smoothed records: utime from the step lengths.  A
-     * solution is held until the next record shows it is not superseded by
-     * an inflation record of its own time (§5a); those merge their flags. */
-    t = nav->t_init;
-    memset(P, 0, sizeof P);
     for (k = 0; k < nav->count.steps; k++) {
         double du[3];
         int64_t dt_us;
         uint32_t nl, flags;
-        if (lkf_load(&nav->store, NAV7_N, AIDNAV_USER_BYTES, k, x, Pf, ub) != LKF_OK)
+        if (lkf_load(&nav->store, NAV7_N, AIDNAV_USER_BYTES, k, x, P, ub) != LKF_OK)
             return AIDNAV_E_STORAGE;
         user_decode(ub, du, &dt_us, &nl, &flags);
         t += dt_us;
-        for (i = 0; i < NAV7_N; i++)
-            for (j = 0; j < NAV7_N; j++) P[i][j] = Pf[i * NAV7_N + j];
         if (k > 0 && dt_us == 0) {
             uint32_t merged = epoch_flags(sol.flags, flags);
             if (nl & AIDNAV_INFL_GAP) merged |= AIDNAV_F_GAP;
-            fill_solution(nav, t, x, &P[0][0], merged, &sol);
+            fill_solution(nav, t, x, P, NAV7_N, merged, &sol);
             continue;
         }
         if (k > 0 && cb(ctx, &sol) != 0) return AIDNAV_E_CALLBACK;
-        fill_solution(nav, t, x, &P[0][0], flags | AIDNAV_F_SMOOTHED, &sol);
+        fill_solution(nav, t, x, P, NAV7_N, flags | AIDNAV_F_SMOOTHED, &sol);
     }
     if (nav->count.steps > 0 && cb(ctx, &sol) != 0) return AIDNAV_E_CALLBACK;
     return AIDNAV_OK;
+}
+
+aidnav_status_t aidnav_smooth(aidnav_t *nav, aidnav_solution_fn cb, void *ctx)
+{
+    lkf_status_t ls;
+    if (!nav || !cb) return AIDNAV_E_ARG;
+    if (!nav->finished || nav->smoothed) return AIDNAV_E_ARG;
+    ls = lkf_smooth(&nav->ws.rts, &nav->store, NAV7_N, AIDNAV_USER_BYTES,
+                    nav->count.steps, rts_transition, nav);
+    nav->smoothed = 1;
+    if (ls == LKF_E_STORAGE) return AIDNAV_E_STORAGE;
+    if (ls != LKF_OK) return AIDNAV_E_NUMERIC;
+    return deliver(nav, cb, ctx);
 }
 
 aidnav_status_t aidnav_resume(aidnav_t *nav, const aidnav_config_t *cfg,

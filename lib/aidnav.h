@@ -278,6 +278,8 @@ typedef struct {
     double RM0, RN0;               /* WGS-84 radii at the origin */
     /* held sensor values */
     double roll, pitch, rate[3], heading_c, vel_b[3], depth;
+    /* their sines and cosines, computed once per sample that sets them */
+    double sc_roll[2], sc_pitch[2], sc_heading_c[2];
     double v_n[2], psi_dot;
     /* computed quantities */
     double p_dr[2], psi_g;
@@ -295,7 +297,19 @@ typedef struct {
     } pre[AIDNAV_PRE_MAX];
     lkf_t kf;
     aidnav_counters_t count;
-    lkf_rts_t rts;
+    /* Workspace, none of it carried from one call to the next: the RTS
+     * pass's (aidnav_smooth), and until then the forward pass's scratch for
+     * a step's F, Q, u and F P (lkf_predict_ws), kept off the stack of a
+     * small target (docs/ONBOARD.md).  sizeof(aidnav_t) is that of the RTS
+     * workspace alone. */
+    union {
+        lkf_rts_t rts;
+        struct {
+            lkf_sparse_t F;
+            double Q[LKF_NPACK(LKF_NMAX)], u[LKF_NMAX];
+            double G[LKF_NMAX][LKF_NMAX];
+        } step;
+    } ws;
 } aidnav_t;
 
 void aidnav_config_default(aidnav_config_t *cfg);

@@ -155,6 +155,16 @@ static inline vrow vsub(vrow a, vrow b)
     return a;
 }
 
+/* p[0..W) = 0 and d[0..W) = s[0..W) (plain loops on scalar targets, where
+ * a vrow temporary is a stack copy). */
+#if VL == 1
+#define ROW_ZERO(p) do { int z_; for (z_ = 0; z_ < W; z_++) (p)[z_] = 0.0; } while (0)
+#define ROW_COPY(d, s) do { int z_; for (z_ = 0; z_ < W; z_++) (d)[z_] = (s)[z_]; } while (0)
+#else
+#define ROW_ZERO(p) vst((p), vzero())
+#define ROW_COPY(d, s) vst((d), vld(s))
+#endif
+
 /* all finite?  v * 0 is 0 for a finite v and NaN otherwise; summed in
  * independent vector lanes, off the critical path. */
 LKF_INLINE int all_finite(const double *v, int n)
@@ -361,7 +371,7 @@ LKF_INLINE lkf_status_t split_F(const lkf_sparse_t *F, int n, fsplit_t *s)
     double fin = 0.0;
     int e, nc = 0;
     if (F->nnz < 0 || F->nnz > LKF_NNZ_MAX) return LKF_E_ARG;
-    vst(s->d, vzero());
+    ROW_ZERO(s->d);
     for (e = 0; e < F->nnz; e++) {
         const int r = F->row[e], c = F->col[e];
         const double v = F->val[e];
@@ -379,7 +389,16 @@ LKF_INLINE void apply_F(const lkf_sparse_t *F, const fsplit_t *s,
                         const double *x, const double *u, double *y)
 {
     int e;
+#if VL == 1
+    /* Scalar targets (VL = 1, the Cortex-M7): the kernels below work on
+     * the rows where they lie instead of on vrow values, which GCC keeps
+     * as 64-byte copies on the stack there (-Os: frames of 500-1000 bytes
+     * per kernel).  Each element gets the same operations in the same order
+     * as in the vrow code: the results are bit-identical (test-m7). */
+    for (e = 0; e < W; e++) y[e] = u[e] + s->d[e] * x[e];
+#else
     vst(y, vfma_vv(vld(u), vld(s->d), vld(x)));
+#endif
     for (e = 0; e < s->nc; e++) {
         const int k = s->off[e];
         y[F->row[k]] += F->val[k] * x[F->col[k]];
@@ -402,19 +421,32 @@ LKF_INLINE void sandwich(const lkf_sparse_t *F, const fsplit_t *s,
                          const double *A /* W x W */, const double *Q,
                          double G[W][W], double P[W][W], int mirror, int n, int nr)
 {
-    const vrow dv = vld(s->d);
     int e, i;
+#if VL == 1
+    for (i = 0; i < nr; i++) {
+        int j;
+        for (j = 0; j < W; j++) G[i][j] = A[W * i + j] * s->d[i];
+    }
+    for (e = 0; e < s->nc; e++) {
+        const int k = s->off[e], r = F->row[k], c = F->col[k];
+        const double v = F->val[k];
+        int j;
+        for (j = 0; j < W; j++) G[r][j] += v * A[W * c + j];
+    }
+#else
     UNROLL for (i = 0; i < nr; i++) vst(G[i], vscale(vld(A + W * i), s->d[i]));
     for (e = 0; e < s->nc; e++) {
         const int k = s->off[e], r = F->row[k], c = F->col[k];
         vst(G[r], vfma(vld(G[r]), F->val[k], vld(A + W * c)));
     }
+#endif
 #ifdef LKF_VSYM
     /* the rows of P stay in registers: the column operations add v G[i][c]
      * to lane r of every row as a vector (v in lane r, 0 elsewhere), the
      * same fused multiply-add as the scalar one; a row stored scalar by
      * scalar and then loaded as vectors would wait for the stores. */
     {
+        const vrow dv = vld(s->d);
         vrow p[W];
         FENCE();
         UNROLL for (i = 0; i < W; i++) p[i] = i < nr ? vmul(vld(G[i]), dv) : vld(P[i]);
@@ -432,7 +464,10 @@ LKF_INLINE void sandwich(const lkf_sparse_t *F, const fsplit_t *s,
         UNROLL for (i = 0; i < W; i++) vst(P[i], p[i]);
     }
 #else
-    UNROLL for (i = 0; i < nr; i++) vst(P[i], vmul(vld(G[i]), dv));
+    for (i = 0; i < nr; i++) {
+        int j;
+        for (j = 0; j < W; j++) P[i][j] = G[i][j] * s->d[j];
+    }
     for (e = 0; e < s->nc; e++) {
         const int k = s->off[e], r = F->row[k], c = F->col[k];
         const double v = F->val[k];
@@ -478,15 +513,17 @@ static int row_ok(const lkf_row_t *h, int n)
     return 1;
 }
 
-lkf_status_t lkf_cholesky(double A[LKF_NMAX][LKF_NMAX], int n)
+/* lkf_cholesky on rows `stride` doubles apart (small matrices on a small
+ * stack); the same operations. */
+static lkf_status_t cholesky_s(double *A, int stride, int n)
 {
     int i, j, k;
     /* A = L L' (Cholesky–Banachiewicz, row by row), L in the lower triangle;
      * the strict upper triangle is left as it was (nothing here reads it). */
     for (i = 0; i < n; i++) {
-        double *restrict Li = A[i];
+        double *restrict Li = A + stride * i;
         for (j = 0; j < i; j++) {
-            const double *restrict Lj = A[j];
+            const double *restrict Lj = A + stride * j;
             double s = Li[j];
             for (k = 0; k < j; k++) s -= Li[k] * Lj[k];
             Li[j] = s / Lj[j];
@@ -501,9 +538,17 @@ lkf_status_t lkf_cholesky(double A[LKF_NMAX][LKF_NMAX], int n)
     return LKF_OK;
 }
 
+lkf_status_t lkf_cholesky(double A[LKF_NMAX][LKF_NMAX], int n)
+{
+    return cholesky_s(&A[0][0], LKF_NMAX, n);
+}
+
 lkf_status_t lkf_init(lkf_t *kf, int n, const double *x0, const double *P0)
 {
-    double A[LKF_NMAX][LKF_NMAX], L[LKF_NMAX][LKF_NMAX];
+    /* A: the symmetrised P0; its Cholesky factor replaces the lower
+     * triangle and the diagonal, the strict upper triangle stays A's (the
+     * diagonal of A is P0's). */
+    double A[LKF_NMAX][LKF_NMAX];
     int i, j;
     if (!kf || !x0 || !P0 || n < 1 || n > LKF_NMAX) return LKF_E_ARG;
     for (i = 0; i < n; i++) {
@@ -526,14 +571,13 @@ lkf_status_t lkf_init(lkf_t *kf, int n, const double *x0, const double *P0)
             }
         }
     }
-    for (i = 0; i < n; i++)
-        for (j = 0; j < n; j++) L[i][j] = A[i][j];
-    if (lkf_cholesky(L, n) != LKF_OK) return LKF_E_NOT_PD;
+    if (lkf_cholesky(A, n) != LKF_OK) return LKF_E_NOT_PD;
     memset(kf, 0, sizeof *kf);
     kf->n = n;
     for (i = 0; i < n; i++) {
         kf->x[i] = x0[i];
-        for (j = 0; j < n; j++) kf->P[i][j] = A[i][j];
+        kf->P[i][i] = P0[i * n + i];
+        for (j = i + 1; j < n; j++) kf->P[i][j] = kf->P[j][i] = A[i][j];
     }
     return LKF_OK;
 }
@@ -565,29 +609,35 @@ static double row_quad(const lkf_t *kf, const lkf_row_t *a, const lkf_row_t *b)
  * 2 n^3 = 686 for the dense products.
  */
 LKF_INLINE lkf_status_t predict_n(lkf_t *kf, const lkf_sparse_t *F, const double *Q,
-                                  const double *u, int n, int nr)
+                                  const double *u, double G[W][W], int n, int nr)
 {
-    double G[W][W];
     double xn[W], up[W];
     fsplit_t s;
     lkf_status_t st = split_F(F, n, &s);
     if (st != LKF_OK) return st;
     if (!all_finite(Q, LKF_NPACK(n)) || (u && !all_finite(u, n))) return LKF_E_NONFINITE;
-    vst(up, vzero());
+    ROW_ZERO(up);
     if (u) memcpy(up, u, 8u * (size_t)n);
     apply_F(F, &s, kf->x, up, xn);
     sandwich(F, &s, &kf->P[0][0], Q, G, kf->P, 1, n, nr);
-    vst(kf->x, vld(xn));
+    ROW_COPY(kf->x, xn);
     return LKF_OK;
+}
+
+lkf_status_t lkf_predict_ws(lkf_t *kf, const lkf_sparse_t *F, const double *Q,
+                            const double *u, double G[LKF_NMAX][LKF_NMAX])
+{
+    lkf_status_t st;
+    if (!kf || !F || !Q || !G) return LKF_E_ARG;   /* (F's entries: split_F) */
+    CALL_N(st =, predict_n, kf->n, kf, F, Q, u, G);
+    return st;
 }
 
 lkf_status_t lkf_predict(lkf_t *kf, const lkf_sparse_t *F, const double *Q,
                          const double *u)
 {
-    lkf_status_t st;
-    if (!kf || !F || !Q) return LKF_E_ARG;   /* (F's entries: split_F) */
-    CALL_N(st =, predict_n, kf->n, kf, F, Q, u);
-    return st;
+    double G[W][W];
+    return lkf_predict_ws(kf, F, Q, u, G);
 }
 
 /*
@@ -602,6 +652,50 @@ lkf_status_t lkf_predict(lkf_t *kf, const lkf_sparse_t *F, const double *Q,
  *     P+[i] = P[i] - K_i s + (r K_i - t_i) K,
  * two row operations, and the upper triangle is mirrored: exact symmetry.
  */
+#if VL == 1
+/* The scalar form (see apply_F): the same operations per element. */
+LKF_INLINE lkf_status_t update_n(lkf_t *kf, const lkf_row_t *h, double z, double d,
+                                 double r, lkf_update_info_t *info, int n, int nr)
+{
+    double sm[W], K[W], t[W];
+    double hs = 0.0, hx = 0.0, nu, S, iS;
+    int i, j, e;
+    for (j = 0; j < W; j++) sm[j] = 0.0;
+    for (e = 0; e < h->nnz; e++) {
+        const double v = h->val[e];
+        const double *Pr = kf->P[h->idx[e]];
+        for (j = 0; j < W; j++) sm[j] += v * Pr[j];
+    }
+    for (e = 0; e < h->nnz; e++) {
+        hs += h->val[e] * sm[h->idx[e]];
+        hx += h->val[e] * kf->x[h->idx[e]];
+    }
+    nu = z - (hx + d);
+    S = hs + r;
+    if (!(S > 0.0) || !finite(S) || !finite(nu)) return LKF_E_NOT_PD;
+    if (info) {
+        info->innovation = nu;
+        info->innovation_var = S;
+        info->test_ratio = nu * nu / S;
+    }
+    iS = 1.0 / S;
+    for (j = 0; j < W; j++) {
+        K[j] = sm[j] * iS;
+        t[j] = sm[j] - hs * K[j];
+    }
+    for (i = 0; i < nr; i++) {
+        double *Pi = kf->P[i];
+        const double Ki = K[i], ci = r * K[i] - t[i];
+        for (j = i; j < W; j++) {
+            const double p = Pi[j] - Ki * sm[j];
+            Pi[j] = p + ci * K[j];
+        }
+    }
+    for (j = 0; j < W; j++) kf->x[j] = kf->x[j] + nu * K[j];
+    mirror_upper(kf->P, n);
+    return LKF_OK;
+}
+#else
 LKF_INLINE lkf_status_t update_n(lkf_t *kf, const lkf_row_t *h, double z, double d,
                                  double r, lkf_update_info_t *info, int n, int nr)
 {
@@ -640,6 +734,7 @@ LKF_INLINE lkf_status_t update_n(lkf_t *kf, const lkf_row_t *h, double z, double
     mirror_upper(kf->P, n);
     return LKF_OK;
 }
+#endif
 lkf_status_t lkf_update_scalar(lkf_t *kf, const lkf_row_t *h, double z,
                                double d, double r, lkf_update_info_t *info)
 {
@@ -656,7 +751,7 @@ lkf_status_t lkf_innovation(const lkf_t *kf, int m, const lkf_row_t *H,
                             const double *z, const double *d, const double *R,
                             double *nu, double *S, double *nis)
 {
-    double Sm[LKF_NMAX][LKF_NMAX], v[LKF_MMAX], w[LKF_MMAX];
+    double Sm[LKF_MMAX][LKF_MMAX], v[LKF_MMAX], w[LKF_MMAX];
     int i, j, k;
     if (!kf || !H || !z || !R || m < 1 || m > LKF_MMAX) return LKF_E_ARG;
     for (i = 0; i < m; i++) {
@@ -675,7 +770,7 @@ lkf_status_t lkf_innovation(const lkf_t *kf, int m, const lkf_row_t *H,
     if (nu)
         for (i = 0; i < m; i++) nu[i] = v[i];
     /* nis = v' S^-1 v = |L^-1 v|^2 with S = L L' */
-    if (lkf_cholesky(Sm, m) != LKF_OK) return LKF_E_NOT_PD;
+    if (cholesky_s(&Sm[0][0], LKF_MMAX, m) != LKF_OK) return LKF_E_NOT_PD;
     for (i = 0; i < m; i++) {
         double a = v[i];
         for (k = 0; k < i; k++) a -= Sm[i][k] * w[k];
@@ -695,14 +790,86 @@ lkf_status_t lkf_innovation(const lkf_t *kf, int m, const lkf_row_t *H,
  * sequential scalar updates with r = 1 give exactly the joint update
  * (Bierman ch. II).  A diagonal R needs no whitening.
  */
+/* Rows of L^-1 H, L^-1 z, L^-1 d for R = L L' (the correlated case of
+ * lkf_update), in a frame of their own: L is not on the stack during the
+ * updates. */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static lkf_status_t whiten(const lkf_t *kf, int m, const lkf_row_t *H, const double *z,
+                           const double *d, const double *R, lkf_row_t *Hw,
+                           double *zw, double *dw, double *rw)
+{
+    double L[LKF_MMAX][LKF_MMAX];
+    int i, j, k;
+    for (i = 0; i < m; i++)
+        for (j = 0; j < m; j++) L[i][j] = R[i * m + j];
+    if (cholesky_s(&L[0][0], LKF_MMAX, m) != LKF_OK) return LKF_E_NOT_PD;
+    /* Rows of L^-1 H as combinations of the rows of H: forward
+     * substitution on dense rows, then back to sparse form. */
+    for (i = 0; i < m; i++) {
+        double dense[LKF_NMAX] = {0};
+        double zi = z[i], di = d ? d[i] : 0.0;
+        for (k = 0; k < H[i].nnz; k++) dense[H[i].idx[k]] += H[i].val[k];
+        for (k = 0; k < i; k++) {
+            int e;
+            zi -= L[i][k] * zw[k];
+            di -= L[i][k] * dw[k];
+            for (e = 0; e < Hw[k].nnz; e++)
+                dense[Hw[k].idx[e]] -= L[i][k] * Hw[k].val[e];
+        }
+        Hw[i].nnz = 0;
+        for (j = 0; j < kf->n; j++)
+            if (dense[j] != 0.0) {
+                Hw[i].idx[Hw[i].nnz] = (uint8_t)j;
+                Hw[i].val[Hw[i].nnz] = dense[j] / L[i][i];
+                Hw[i].nnz++;
+            }
+        zw[i] = zi / L[i][i];
+        dw[i] = di / L[i][i];
+        rw[i] = 1.0;
+        if (Hw[i].nnz == 0) return LKF_E_ARG;
+    }
+    return LKF_OK;
+}
+
+/* The scalar updates of lkf_update, all-or-nothing: run on a copy, committed
+ * on success (a frame of its own, without the whitening's). */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static lkf_status_t update_seq(lkf_t *kf, int m, const lkf_row_t *H, const double *zw,
+                               const double *dw, const double *rw)
+{
+    lkf_t trial = *kf;
+    int i;
+    for (i = 0; i < m; i++) {
+        lkf_status_t st = lkf_update_scalar(&trial, &H[i], zw[i], dw[i], rw[i], NULL);
+        if (st != LKF_OK) return st;
+    }
+    *kf = trial;
+    return LKF_OK;
+}
+
+/* The correlated case of lkf_update: whitened rows, then the updates. */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static lkf_status_t update_whitened(lkf_t *kf, int m, const lkf_row_t *H, const double *z,
+                                    const double *d, const double *R)
+{
+    double zw[LKF_MMAX], dw[LKF_MMAX], rw[LKF_MMAX];
+    lkf_row_t Hw[LKF_MMAX];
+    const lkf_status_t st = whiten(kf, m, H, z, d, R, Hw, zw, dw, rw);
+    if (st != LKF_OK) return st;
+    return update_seq(kf, m, Hw, zw, dw, rw);
+}
+
 lkf_status_t lkf_update(lkf_t *kf, int m, const lkf_row_t *H, const double *z,
                         const double *d, const double *R)
 {
-    double L[LKF_NMAX][LKF_NMAX];
     double zw[LKF_MMAX], dw[LKF_MMAX], rw[LKF_MMAX];
-    lkf_row_t Hw[LKF_MMAX];
-    lkf_t trial;
-    int i, j, k, diag = 1;
+    int i, j, diag = 1;
     if (!kf || !H || !z || !R || m < 1 || m > LKF_MMAX) return LKF_E_ARG;
     for (i = 0; i < m; i++) {
         if (!row_ok(&H[i], kf->n)) return LKF_E_ARG;
@@ -712,52 +879,14 @@ lkf_status_t lkf_update(lkf_t *kf, int m, const lkf_row_t *H, const double *z,
             if (i != j && R[i * m + j] != 0.0) diag = 0;
         }
     }
-    if (diag) {
-        for (i = 0; i < m; i++) {
-            if (!(R[i * m + i] > 0.0)) return LKF_E_NOT_PD;
-            Hw[i] = H[i];
-            zw[i] = z[i];
-            dw[i] = d ? d[i] : 0.0;
-            rw[i] = R[i * m + i];
-        }
-    } else {
-        for (i = 0; i < m; i++)
-            for (j = 0; j < m; j++) L[i][j] = R[i * m + j];
-        if (lkf_cholesky(L, m) != LKF_OK) return LKF_E_NOT_PD;
-        /* Rows of L^-1 H as combinations of the rows of H: forward
-         * substitution on dense rows, then back to sparse form. */
-        for (i = 0; i < m; i++) {
-            double dense[LKF_NMAX] = {0};
-            double zi = z[i], di = d ? d[i] : 0.0;
-            for (k = 0; k < H[i].nnz; k++) dense[H[i].idx[k]] += H[i].val[k];
-            for (k = 0; k < i; k++) {
-                int e;
-                zi -= L[i][k] * zw[k];
-                di -= L[i][k] * dw[k];
-                for (e = 0; e < Hw[k].nnz; e++)
-                    dense[Hw[k].idx[e]] -= L[i][k] * Hw[k].val[e];
-            }
-            Hw[i].nnz = 0;
-            for (j = 0; j < kf->n; j++)
-                if (dense[j] != 0.0) {
-                    Hw[i].idx[Hw[i].nnz] = (uint8_t)j;
-                    Hw[i].val[Hw[i].nnz] = dense[j] / L[i][i];
-                    Hw[i].nnz++;
-                }
-            zw[i] = zi / L[i][i];
-            dw[i] = di / L[i][i];
-            rw[i] = 1.0;
-            if (Hw[i].nnz == 0) return LKF_E_ARG;
-        }
-    }
-    /* All-or-nothing: run the sequence on a copy, commit on success. */
-    trial = *kf;
+    if (!diag) return update_whitened(kf, m, H, z, d, R);
     for (i = 0; i < m; i++) {
-        lkf_status_t st = lkf_update_scalar(&trial, &Hw[i], zw[i], dw[i], rw[i], NULL);
-        if (st != LKF_OK) return st;
+        if (!(R[i * m + i] > 0.0)) return LKF_E_NOT_PD;
+        zw[i] = z[i];
+        dw[i] = d ? d[i] : 0.0;
+        rw[i] = R[i * m + i];
     }
-    *kf = trial;
-    return LKF_OK;
+    return update_seq(kf, m, H, zw, dw, rw);
 }
 
 lkf_status_t lkf_add_cov(lkf_t *kf, const double *Qp)
@@ -802,19 +931,20 @@ lkf_status_t lkf_store(const lkf_t *kf, const lkf_storage_t *st, uint64_t k,
 /* x (n) and P (n x n row-major) from a record; either may be NULL */
 LKF_INLINE void load_n(const uint8_t *rec, double *x, double *P, int n, int nr)
 {
-    double buf[LKF_NPACK(LKF_NMAX)];
     int i, j;
     (void)nr;
     if (x) memcpy(x, rec, 8u * (size_t)n);
 #ifdef LKF_VSYM
     if (P) unpack_dense(rec, P, n);
-    (void)buf; (void)i; (void)j;
+    (void)i; (void)j;
 #else
     if (P) {
-        memcpy(buf, rec + 8u * (size_t)n, 8u * (size_t)LKF_NPACK(n));
+        /* element by element from the record (it may be unaligned) */
+        const uint8_t *pk = rec + 8u * (size_t)n;
         UNROLL for (i = 0; i < n; i++)
             UNROLL for (j = i; j < n; j++) {
-                const double v = buf[PK0(i, n) + j - i];
+                double v;
+                memcpy(&v, pk + 8u * (size_t)(PK0(i, n) + j - i), 8u);
                 P[i * n + j] = v;
                 P[j * n + i] = v;
             }
@@ -885,6 +1015,39 @@ LKF_INLINE unsigned rts_gain(lkf_rts_t *ws, int n, int nr)
         for (i = n; i < nr; i++) g[j].Pp[i][i] = 1.0;
     }
     FENCE();
+#if VL == 1
+    /* The scalar form (see apply_F), on the rows in place: U[i] and Y[i]
+     * (in C[i]) are built where they are stored. */
+    for (i = 0; i < nr; i++) {
+        int c;
+        for (j = 0; j < NL; j++) {
+            double *Ui = g[j].U[i], *Yi = g[j].C[i];
+            for (c = 0; c < W; c++) Ui[c] = g[j].Pp[i][c];
+            for (m = 0; m < i; m++) {
+                const double l = g[j].U[m][i];
+                const double *Usm = g[j].Us[m], *Ym = g[j].C[m];
+                for (c = i; c < W; c++) Ui[c] -= l * Usm[c];
+                for (c = 0; c < W; c++) Yi[c] -= l * Ym[c];
+            }
+            {
+                const double p = Ui[i], ip = 1.0 / p;
+                if (!(p > 0.0) || !finite(p)) bad |= 1u << j;
+                for (c = 0; c < W; c++) g[j].Us[i][c] = Ui[c] * ip;
+                for (c = 0; c < W; c++) Yi[c] *= ip;
+            }
+        }
+    }
+    for (i = nr - 1; i >= 0; i--)
+        for (j = 0; j < NL; j++) {
+            double *Ci = g[j].C[i];
+            int c;
+            for (m = i + 1; m < nr; m++) {
+                const double l = g[j].Us[i][m];
+                const double *Cm = g[j].C[m];
+                for (c = 0; c < W; c++) Ci[c] -= l * Cm[c];
+            }
+        }
+#else
     /* LDL' with the forward substitution of F P_f (into Y = C) */
     UNROLL for (i = 0; i < nr; i++) {
         vrow a[NL], y[NL];
@@ -916,6 +1079,7 @@ LKF_INLINE unsigned rts_gain(lkf_rts_t *ws, int n, int nr)
         UNROLL for (j = 0; j < NL; j++) vst(g[j].C[i], c[j]);
         FENCE();
     }
+#endif
     return bad;
 }
 
@@ -928,6 +1092,30 @@ LKF_INLINE void rts_recursion(lkf_rts_t *ws, lkf_rts_lane_t *g, int nr)
     double (*E)[W] = g->U;               /* (U is free after the gain) */
     double (*C)[W] = g->C;               /* C' (C[m][i] = C_im) */
     double dx[W];
+#if VL == 1
+    int i, m, c;
+    for (i = 0; i < nr; i++)
+        for (c = 0; c < W; c++) D[i][c] = ws->Ps[i][c] - g->Pp[i][c];
+    for (c = 0; c < W; c++) dx[c] = ws->xs[c] - g->xp[c];
+    for (c = 0; c < W; c++) ws->xs[c] = g->xf[c];
+    for (m = 0; m < nr; m++)
+        for (c = 0; c < W; c++) ws->xs[c] += dx[m] * C[m][c];
+    for (i = 0; i < nr; i++) {
+        for (c = 0; c < W; c++) E[i][c] = 0.0;
+        for (m = 0; m < nr; m++) {
+            const double v = m < i ? D[m][i] : D[i][m];
+            for (c = 0; c < W; c++) E[i][c] += v * C[m][c];
+        }
+    }
+    for (i = 0; i < nr; i++) {
+        double *Psi = ws->Ps[i];
+        for (c = 0; c < W; c++) Psi[c] = g->Pf[i][c];
+        for (m = 0; m < nr; m++) {
+            const double v = C[m][i];
+            for (c = i; c < W; c++) Psi[c] += v * E[m][c];
+        }
+    }
+#else
     vrow xs;
     int i, m;
     /* D = P_s1 - P_p */
@@ -951,6 +1139,7 @@ LKF_INLINE void rts_recursion(lkf_rts_t *ws, lkf_rts_lane_t *g, int nr)
         UNROLL for (m = 0; m < nr; m++) p = vfma_from(p, C[m][i], vld(E[m]), i);
         vst(ws->Ps[i], p);
     }
+#endif
 }
 
 /* Record k of the backward pass into lane g (g->recp: where it is rewritten)
@@ -985,7 +1174,7 @@ LKF_INLINE lkf_status_t rts_lane_load(lkf_rts_lane_t *g, const lkf_storage_t *st
     if (rts_record_n(g, st, size, user_bytes, k, g->xf, g->Pf, n) != 0) return LKF_E_STORAGE;
     F->nnz = 0;
     memset(g->Q, 0, 8u * (size_t)LKF_NPACK(n));
-    vst(g->u, vzero());
+    ROW_ZERO(g->u);
     if (transition(ctx, user_next, F, g->Q, g->u) != 0) return LKF_E_CALLBACK;
     if (split_F(F, n, &g->fs) != LKF_OK) return LKF_E_CALLBACK;
     if (!all_finite(g->Q, LKF_NPACK(n)) || !all_finite(g->u, n)) return LKF_E_CALLBACK;

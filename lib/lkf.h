@@ -290,6 +290,11 @@ lkf_status_t lkf_init(lkf_t *kf, int n, const double *x0, const double *P0);
 /* x = F x + u; P = F P F' + Q.  Q packed (n(n+1)/2), u may be NULL. */
 lkf_status_t lkf_predict(lkf_t *kf, const lkf_sparse_t *F, const double *Q,
                          const double *u);
+/* The same with the caller's workspace G for F P (lkf_predict keeps it on
+ * its stack: 8 LKF_NMAX^2 bytes; an embedded caller with a small stack
+ * passes memory of its own).  Bit-identical results. */
+lkf_status_t lkf_predict_ws(lkf_t *kf, const lkf_sparse_t *F, const double *Q,
+                            const double *u, double G[LKF_NMAX][LKF_NMAX]);
 
 /* Scalar update with z = h x + d + v, v ~ N(0, r), r > 0. */
 lkf_status_t lkf_update_scalar(lkf_t *kf, const lkf_row_t *h, double z,

@@ -291,7 +291,7 @@ static uint64_t fnv(uint64_t h, const void *p, size_t n)
 static uint64_t layout_hash(void)
 {
     const uint64_t v[] = {sizeof(aidnav_t), offsetof(aidnav_t, kf), offsetof(aidnav_t, count),
-                          offsetof(aidnav_t, rts), sizeof(navd_sample_t), sizeof(navd_side_t),
+                          offsetof(aidnav_t, ws), sizeof(navd_sample_t), sizeof(navd_side_t),
                           sizeof(navd_counts_t), AIDNAV_RECORD_VERSION, NAVD_RING_CAP,
                           CKPT_VERSION};
     return fnv(14695981039346656037ull, v, sizeof v);
