@@ -43,10 +43,14 @@ const char *aidnav_status_str(aidnav_status_t s)
 
 static int fin(double v) { return v - v == 0.0; }
 
+/* fmod(a, 2 pi) is a itself for |a| < 2 pi (fmod is exact): the libm call
+ * is skipped then, the result is the same. */
+static double fmod_2pi(double a) { return fabs(a) < TWO_PI ? a : fmod(a, TWO_PI); }
+
 static double wrap_pi(double a)
 {
     /* (-pi, pi] */
-    a = fmod(a, TWO_PI);
+    a = fmod_2pi(a);
     if (a > PI) a -= TWO_PI;
     else if (a <= -PI) a += TWO_PI;
     return a;
@@ -54,7 +58,7 @@ static double wrap_pi(double a)
 
 static double wrap_2pi(double a)
 {
-    a = fmod(a, TWO_PI);
+    a = fmod_2pi(a);
     if (a < 0.0) a += TWO_PI;
     if (a >= TWO_PI) a -= TWO_PI;
     return a;
@@ -201,6 +205,7 @@ aidnav_status_t aidnav_init(aidnav_t *nav, const aidnav_config_t *cfg,
     aidnav_sincos(nav->roll, &nav->sc_roll[0], &nav->sc_roll[1]);
     aidnav_sincos(nav->pitch, &nav->sc_pitch[0], &nav->sc_pitch[1]);
     aidnav_sincos(nav->heading_c, &nav->sc_heading_c[0], &nav->sc_heading_c[1]);
+    aidnav_sincos(nav->origin_lat, NULL, &nav->cos_lat0);
     return AIDNAV_OK;
 }
 
@@ -661,12 +666,12 @@ aidnav_status_t aidnav_heading_r(aidnav_t *nav, const aidnav_heading_in_t *s,
 
 /* The fix's reference-point position in local metres and its white sigmas. */
 static void fix_local(const aidnav_t *nav, const aidnav_fix_in_t *s, double lat0,
-                      double lon0, double RM0, double RN0, double p[2], double sw[2])
+                      double lon0, double RM0, double RN0, double c0 /* cos lat0 */,
+                      double p[2], double sw[2])
 {
-    double R[3][3], slant, sig, c0;
+    double R[3][3], slant, sig;
     const double *r = nav->cfg.lever_transponder;
     int i;
-    aidnav_sincos(lat0, NULL, &c0);
     p[0] = (s->latitude - lat0) * RM0;
     p[1] = wrap_pi(s->longitude - lon0) * RN0 * c0;
     /* transponder at p + R_nb r_tp (§6), with held attitude and compass */
@@ -690,20 +695,22 @@ __attribute__((noinline))
 static aidnav_status_t initialise(aidnav_t *nav, const aidnav_fix_in_t *s,
                                   aidnav_fix_result_t *res)
 {
-    double lat0 = s->latitude, lon0 = s->longitude, RM0, RN0, p[2], sw[2];
+    double lat0 = s->latitude, lon0 = s->longitude, RM0, RN0, c0, p[2], sw[2];
     double x0[NAV7_N], P0[NAV7_N * NAV7_N];
     if (nav->cfg.use_origin) {
         lat0 = nav->cfg.origin_latitude;
         lon0 = nav->cfg.origin_longitude;
     }
     radii(lat0, &RM0, &RN0);
-    fix_local(nav, s, lat0, lon0, RM0, RN0, p, sw);
+    aidnav_sincos(lat0, NULL, &c0);
+    fix_local(nav, s, lat0, lon0, RM0, RN0, c0, p, sw);
     nav7_initial(&nav->mc, p, sw, nav->heading_c, x0, P0);
     if (lkf_init(&nav->kf, NAV7_N, x0, P0) != LKF_OK) return AIDNAV_E_NUMERIC;
     nav->origin_lat = lat0;
     nav->origin_lon = lon0;
     nav->RM0 = RM0;
     nav->RN0 = RN0;
+    nav->cos_lat0 = c0;
     nav->initialised = 1;
     nav->t_init = nav->t_step = nav->t_prev = s->utime;
     nav->t_last_fix_used = s->utime;
@@ -764,7 +771,7 @@ aidnav_status_t aidnav_fix(aidnav_t *nav, const aidnav_fix_in_t *s,
     sample_advance(nav, S_FIX, s->utime, step);
     nav->count.fix++;
 
-    fix_local(nav, s, nav->origin_lat, nav->origin_lon, nav->RM0, nav->RN0, p, sw);
+    fix_local(nav, s, nav->origin_lat, nav->origin_lon, nav->RM0, nav->RN0, nav->cos_lat0, p, sw);
     nav7_rows_fix(H);
     R[0] = sw[0] * sw[0];
     R[1] = R[2] = 0.0;
@@ -816,10 +823,8 @@ aidnav_status_t aidnav_fix(aidnav_t *nav, const aidnav_fix_in_t *s,
 void aidnav_to_latlon(const aidnav_t *nav, double north, double east,
                       double *lat, double *lon)
 {
-    double c0;
-    aidnav_sincos(nav->origin_lat, NULL, &c0);
     *lat = nav->origin_lat + north / nav->RM0;
-    *lon = wrap_pi(nav->origin_lon + east / (nav->RN0 * c0));
+    *lon = wrap_pi(nav->origin_lon + east / (nav->RN0 * nav->cos_lat0));
 }
 
 static void fill_solution(const aidnav_t *nav, int64_t t, const double *x,
@@ -1021,6 +1026,7 @@ aidnav_status_t aidnav_resume(aidnav_t *nav, const aidnav_config_t *cfg,
     nav->origin_lat = origin_latitude;
     nav->origin_lon = origin_longitude;
     radii(origin_latitude, &nav->RM0, &nav->RN0);
+    aidnav_sincos(origin_latitude, NULL, &nav->cos_lat0);
     nav->initialised = 1;
     nav->finished = 1;
     nav->t_init = t_init;

@@ -276,6 +276,7 @@ typedef struct {
     int n_sensor[5];
     double origin_lat, origin_lon;
     double RM0, RN0;               /* WGS-84 radii at the origin */
+    double cos_lat0;               /* cos(origin_lat) */
     /* held sensor values */
     double roll, pitch, rate[3], heading_c, vel_b[3], depth;
     /* their sines and cosines, computed once per sample that sets them */

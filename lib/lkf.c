@@ -319,10 +319,11 @@ LKF_INLINE void mirror_upper(double P[W][W], int n)
  * `mirror` (else the lower triangle is left undefined). */
 LKF_INLINE void add_packed(double P[W][W], const double *Q, int n, int mirror)
 {
-    int i, j;
+    int i, j, q = 0;
+    /* Q[q] with q = PK0(i, n) + j - i, counted */
     UNROLL for (i = 0; i < n; i++)
         UNROLL for (j = i; j < n; j++) {
-            const double v = P[i][j] + Q[PK0(i, n) + j - i];
+            const double v = P[i][j] + Q[q++];
             P[i][j] = v;
             if (mirror) P[j][i] = v;
         }
@@ -419,21 +420,25 @@ LKF_INLINE void apply_F(const lkf_sparse_t *F, const fsplit_t *s,
  */
 LKF_INLINE void sandwich(const lkf_sparse_t *F, const fsplit_t *s,
                          const double *A /* W x W */, const double *Q,
-                         double G[W][W], double P[W][W], int mirror, int n, int nr)
+                         double (*G)[W], double (*P)[W], int mirror, int n, int nr, int ncol)
 {
     int e, i;
 #if VL == 1
+    /* rows < nr, columns < ncol of G and P (the prediction: n, n, its
+     * padding is read by nothing; the RTS gain: all, which the LDL' of the
+     * padded P_p reads) */
     for (i = 0; i < nr; i++) {
         int j;
-        for (j = 0; j < W; j++) G[i][j] = A[W * i + j] * s->d[i];
+        for (j = 0; j < ncol; j++) G[i][j] = A[W * i + j] * s->d[i];
     }
     for (e = 0; e < s->nc; e++) {
         const int k = s->off[e], r = F->row[k], c = F->col[k];
         const double v = F->val[k];
         int j;
-        for (j = 0; j < W; j++) G[r][j] += v * A[W * c + j];
+        for (j = 0; j < ncol; j++) G[r][j] += v * A[W * c + j];
     }
 #else
+    (void)ncol;
     UNROLL for (i = 0; i < nr; i++) vst(G[i], vscale(vld(A + W * i), s->d[i]));
     for (e = 0; e < s->nc; e++) {
         const int k = s->off[e], r = F->row[k], c = F->col[k];
@@ -464,9 +469,15 @@ LKF_INLINE void sandwich(const lkf_sparse_t *F, const fsplit_t *s,
         UNROLL for (i = 0; i < W; i++) vst(P[i], p[i]);
     }
 #else
-    for (i = 0; i < nr; i++) {
-        int j;
-        for (j = 0; j < W; j++) P[i][j] = G[i][j] * s->d[j];
+    {
+        /* (through a pointer: GCC 12 -O3 otherwise warns that the caller's
+         * fsplit_t may be uninitialised) */
+        const double *const dg = s->d;
+        for (i = 0; i < nr; i++) {
+            int j;
+            /* the upper triangle (the lower one is mirrored or never read) */
+            for (j = i; j < ncol; j++) P[i][j] = G[i][j] * dg[j];
+        }
     }
     for (e = 0; e < s->nc; e++) {
         const int k = s->off[e], r = F->row[k], c = F->col[k];
@@ -619,7 +630,7 @@ LKF_INLINE lkf_status_t predict_n(lkf_t *kf, const lkf_sparse_t *F, const double
     ROW_ZERO(up);
     if (u) memcpy(up, u, 8u * (size_t)n);
     apply_F(F, &s, kf->x, up, xn);
-    sandwich(F, &s, &kf->P[0][0], Q, G, kf->P, 1, n, nr);
+    sandwich(F, &s, &kf->P[0][0], Q, G, kf->P, 1, n, VL == 1 ? n : nr, n);
     ROW_COPY(kf->x, xn);
     return LKF_OK;
 }
@@ -660,11 +671,13 @@ LKF_INLINE lkf_status_t update_n(lkf_t *kf, const lkf_row_t *h, double z, double
     double sm[W], K[W], t[W];
     double hs = 0.0, hx = 0.0, nu, S, iS;
     int i, j, e;
-    for (j = 0; j < W; j++) sm[j] = 0.0;
+    /* rows and columns < n: the padding (zero) is read by nothing */
+    (void)nr;
+    for (j = 0; j < n; j++) sm[j] = 0.0;
     for (e = 0; e < h->nnz; e++) {
         const double v = h->val[e];
         const double *Pr = kf->P[h->idx[e]];
-        for (j = 0; j < W; j++) sm[j] += v * Pr[j];
+        for (j = 0; j < n; j++) sm[j] += v * Pr[j];
     }
     for (e = 0; e < h->nnz; e++) {
         hs += h->val[e] * sm[h->idx[e]];
@@ -679,19 +692,19 @@ LKF_INLINE lkf_status_t update_n(lkf_t *kf, const lkf_row_t *h, double z, double
         info->test_ratio = nu * nu / S;
     }
     iS = 1.0 / S;
-    for (j = 0; j < W; j++) {
+    for (j = 0; j < n; j++) {
         K[j] = sm[j] * iS;
         t[j] = sm[j] - hs * K[j];
     }
-    for (i = 0; i < nr; i++) {
+    for (i = 0; i < n; i++) {
         double *Pi = kf->P[i];
         const double Ki = K[i], ci = r * K[i] - t[i];
-        for (j = i; j < W; j++) {
+        for (j = i; j < n; j++) {
             const double p = Pi[j] - Ki * sm[j];
             Pi[j] = p + ci * K[j];
         }
     }
-    for (j = 0; j < W; j++) kf->x[j] = kf->x[j] + nu * K[j];
+    for (j = 0; j < n; j++) kf->x[j] = kf->x[j] + nu * K[j];
     mirror_upper(kf->P, n);
     return LKF_OK;
 }
@@ -1010,7 +1023,7 @@ LKF_INLINE unsigned rts_gain(lkf_rts_t *ws, int n, int nr)
     for (j = 0; j < NL; j++) {
         apply_F(&g[j].F, &g[j].fs, g[j].xf, g[j].u, g[j].xp);
         /* P_p: its upper triangle (all the solve and the recursion read) */
-        sandwich(&g[j].F, &g[j].fs, &g[j].Pf[0][0], g[j].Q, g[j].C, g[j].Pp, 0, n, nr);
+        sandwich(&g[j].F, &g[j].fs, &g[j].Pf[0][0], g[j].Q, g[j].C, g[j].Pp, 0, n, nr, W);
         /* padding rows (generic path only): identity, so their solution is 0 */
         for (i = n; i < nr; i++) g[j].Pp[i][i] = 1.0;
     }
@@ -1022,7 +1035,8 @@ LKF_INLINE unsigned rts_gain(lkf_rts_t *ws, int n, int nr)
         int c;
         for (j = 0; j < NL; j++) {
             double *Ui = g[j].U[i], *Yi = g[j].C[i];
-            for (c = 0; c < W; c++) Ui[c] = g[j].Pp[i][c];
+            /* U and Us from column i on (nothing reads the rest) */
+            for (c = i; c < W; c++) Ui[c] = g[j].Pp[i][c];
             for (m = 0; m < i; m++) {
                 const double l = g[j].U[m][i];
                 const double *Usm = g[j].Us[m], *Ym = g[j].C[m];
@@ -1032,7 +1046,7 @@ LKF_INLINE unsigned rts_gain(lkf_rts_t *ws, int n, int nr)
             {
                 const double p = Ui[i], ip = 1.0 / p;
                 if (!(p > 0.0) || !finite(p)) bad |= 1u << j;
-                for (c = 0; c < W; c++) g[j].Us[i][c] = Ui[c] * ip;
+                for (c = i; c < W; c++) g[j].Us[i][c] = Ui[c] * ip;
                 for (c = 0; c < W; c++) Yi[c] *= ip;
             }
         }
@@ -1094,8 +1108,9 @@ LKF_INLINE void rts_recursion(lkf_rts_t *ws, lkf_rts_lane_t *g, int nr)
     double dx[W];
 #if VL == 1
     int i, m, c;
+    /* of D, P_s (and P_p) the upper triangles only */
     for (i = 0; i < nr; i++)
-        for (c = 0; c < W; c++) D[i][c] = ws->Ps[i][c] - g->Pp[i][c];
+        for (c = i; c < W; c++) D[i][c] = ws->Ps[i][c] - g->Pp[i][c];
     for (c = 0; c < W; c++) dx[c] = ws->xs[c] - g->xp[c];
     for (c = 0; c < W; c++) ws->xs[c] = g->xf[c];
     for (m = 0; m < nr; m++)
@@ -1109,7 +1124,7 @@ LKF_INLINE void rts_recursion(lkf_rts_t *ws, lkf_rts_lane_t *g, int nr)
     }
     for (i = 0; i < nr; i++) {
         double *Psi = ws->Ps[i];
-        for (c = 0; c < W; c++) Psi[c] = g->Pf[i][c];
+        for (c = i; c < W; c++) Psi[c] = g->Pf[i][c];
         for (m = 0; m < nr; m++) {
             const double v = C[m][i];
             for (c = i; c < W; c++) Psi[c] += v * E[m][c];

@@ -28,7 +28,7 @@ $(M7_DIR)/libaidnav-m7-O2.a: $(patsubst lib/%.c,$(M7_DIR)/core-O2/%.o,$(CORE_SRC
 $(M7_DIR)/rt/%.o: tests/m7/%.c tests/m7/m7_board.h tests/m7/include/cmocka.h
 	@mkdir -p $(@D)
 	$(CROSS_CC) $(M7_CFLAGS) -c $< -o $@
-$(M7_DIR)/obj/%.o: tests/%.c tests/testmission.h tests/m7/include/cmocka.h
+$(M7_DIR)/obj/%.o: tests/%.c tests/testmission.h tests/m7/include/cmocka.h $(CORE_HDRS)
 	@mkdir -p $(@D)
 	$(CROSS_CC) $(M7_CFLAGS) -DMAXREC=16001 -c $< -o $@
 $(M7_DIR)/lkf_generic.o: lib/lkf.c $(CORE_HDRS)
@@ -78,6 +78,15 @@ $(M7_IDENT)/.samples: $(M7_DIR)/ident_gen
 	$< $(@D) && touch $@
 $(M7_IDENT)/.host: $(M7_DIR)/ident-host $(M7_IDENT)/.samples
 	$< $(@D) host && touch $@
+# The same on the host with lkf.c's scalar kernels (VL = 1, -DLKF_NO_VECTOR:
+# the code the M7 runs): a check of them in seconds, without QEMU.
+$(M7_DIR)/host-scalar/%.o: lib/%.c $(CORE_HDRS)
+	@mkdir -p $(@D)
+	$(CC) $(M7_HOST_CORE_CFLAGS) -DLKF_NO_VECTOR -c $< -o $@
+$(M7_DIR)/ident-host-scalar: tests/m7/ident.c tests/m7/ident_samples.h $(patsubst lib/%.c,$(M7_DIR)/host-scalar/%.o,$(M7_IDENT_SRCS))
+	$(CC) $(TEST_CFLAGS) -Itests/m7 $< $(patsubst lib/%.c,$(M7_DIR)/host-scalar/%.o,$(M7_IDENT_SRCS)) -lm -o $@
+$(M7_IDENT)/.scalar: $(M7_DIR)/ident-host-scalar $(M7_IDENT)/.samples
+	$< $(@D) scalar && touch $@
 M7_MISSIONS := paper paths
 
 M7_TESTS := test_lkf test_nav test_lkf_fastn test_carry
@@ -87,11 +96,12 @@ M7_SPECS += ident:$(M7_DIR)/ident.elf:run:$(M7_QEMU_TIMEOUT)
 M7_ELFS := $(foreach s,$(M7_SPECS),$(word 2,$(subst :, ,$(s))))
 
 .PHONY: test-m7 m7-build
-m7-build: $(M7_ELFS) $(M7_IDENT)/.host
+m7-build: $(M7_ELFS) $(M7_IDENT)/.host $(M7_IDENT)/.scalar
 test-m7: deps m7-build
 	@rm -rf $(M7_DIR)/results $(M7_IDENT)/m7-*; mkdir -p $(M7_DIR)/results
 	@bash tests/run_suite.sh test-m7 bash -c 'tests/m7/run_m7.sh $(M7_DIR)/results $(M7_SPECS); \
 	  $(PY) tests/m7/ident_compare.py $(M7_IDENT) $(M7_DIR)/results/ident-compare.res $(M7_MISSIONS); \
+	  $(PY) tests/m7/ident_compare.py --tag=scalar $(M7_IDENT) $(M7_DIR)/results/ident-scalar.res $(M7_MISSIONS); \
 	  tests/m7/tally.sh $(M7_DIR)/results'
 TEST_SUITES += test-m7
 HELP_LINES += "make~test-m7~~~~~~~~~the~core's~C~tests,~bit-identity~and~examples/onboard-m7~on~QEMU~Cortex-M7~(mps2-an500)"

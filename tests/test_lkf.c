@@ -257,13 +257,15 @@ static void sparse_predict_equals_dense_products(void **st)
 
 /* Every dimension 1..LKF_NMAX, Q in a heap block of exactly NPACK(n)
  * doubles (AddressSanitizer, in make test, fails any read past it): the
- * sparse F P F' + Q equals the dense products and is exactly symmetric. */
+ * sparse F P F' + Q equals the dense products and is exactly symmetric;
+ * lkf_predict_ws gives lkf_predict's bytes. */
 static void sparse_predict_equals_dense_products_for_every_dimension(void **st)
 {
     int n, i, j, k;
     (void)st;
     for (n = 1; n <= LKF_NMAX; n++) {
-        lkf_t kf; lkf_sparse_t F = {0};
+        lkf_t kf, kf2; lkf_sparse_t F = {0};
+        double G[LKF_NMAX][LKF_NMAX];
         double x0[LKF_NMAX], P0[LKF_NMAX * LKF_NMAX], Fd[LKF_NMAX][LKF_NMAX] = {{0}}, u[LKF_NMAX];
         double A[LKF_NMAX][LKF_NMAX], FP[LKF_NMAX][LKF_NMAX], Qf[LKF_NMAX][LKF_NMAX];
         double *Q = malloc(sizeof(double) * (size_t)LKF_NPACK(n));
@@ -285,7 +287,12 @@ static void sparse_predict_equals_dense_products_for_every_dimension(void **st)
         for (i = 0; i < n; i++) for (j = i; j < n; j++) { Q[q] = (i == j ? 0.5 : 0.05) * (1 + urand()); Qf[i][j] = Qf[j][i] = Q[q]; q++; }
         for (i = 0; i < n; i++) for (j = 0; j < n; j++) if (Fd[i][j] != 0) assert_int_equal(lkf_sparse_add(&F, i, j, Fd[i][j]), LKF_OK);
         assert_int_equal(lkf_init(&kf, n, x0, P0), LKF_OK);
+        kf2 = kf;
         assert_int_equal(lkf_predict(&kf, &F, Q, u), LKF_OK);
+        /* the caller's workspace (left dirty: NaN bytes) gives the same bytes */
+        memset(G, 0xff, sizeof G);
+        assert_int_equal(lkf_predict_ws(&kf2, &F, Q, u, G), LKF_OK);
+        assert_memory_equal(&kf2, &kf, sizeof kf);
         for (i = 0; i < n; i++) for (j = 0; j < n; j++) { FP[i][j] = 0; for (k = 0; k < n; k++) FP[i][j] += Fd[i][k] * P0[k * n + j]; }
         for (i = 0; i < n; i++) {
             double xn = u[i];

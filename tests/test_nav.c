@@ -396,6 +396,18 @@ static void a_restored_or_resumed_navigator_smooths_like_the_uninterrupted_run(v
     other = cfg; other.gate_probability = 0.99;
     assert_int_equal(aidnav_restore(&nav2, SNAP, sizeof SNAP, &other, &s2), AIDNAV_E_ARG);
     assert_int_equal(aidnav_restore(&nav2, SNAP, 8, &cfg, &s2), AIDNAV_E_ARG);
+    {
+        /* a snapshot of a build with another aidnav_t (its size field; e.g.
+         * one before the held sines of issue 14): refused, not misread */
+        uint32_t sz;
+        memcpy(&sz, SNAP + 12, 4);
+        assert_int_equal(sz, (uint32_t)sizeof(aidnav_t));
+        sz -= 56;
+        memcpy(SNAP + 12, &sz, 4);
+        assert_int_equal(aidnav_restore(&nav2, SNAP, sizeof SNAP, &cfg, &s2), AIDNAV_E_ARG);
+        sz += 56;
+        memcpy(SNAP + 12, &sz, 4);
+    }
     assert_int_equal(aidnav_restore(&nav2, SNAP, sizeof SNAP, &cfg, &s2), AIDNAV_OK);
     /* the samples up to the snapshot are refused as already seen (time) */
     refused = tm_run(&tc, &nav2, NULL, NULL);

@@ -105,11 +105,24 @@ def main():
         "O2_vs_Os": {
             "filter_step_insn_ratio": round(p2["insn_per_filter_step"] / po["insn_per_filter_step"], 3),
             "smoothed_record_insn_ratio": round(p2["insn_per_smoothed_record"] / po["insn_per_smoothed_record"], 3),
-            "text_ratio": round(o2["size"]["total"]["text"] / os_["size"]["total"]["text"], 3)}}
+            "text_ratio": round(o2["size"]["total"]["text"] / os_["size"]["total"]["text"], 3)},
+        "stack_bytes_per_call": {k: {"Os": os_["stack_bytes"][k], "O2": o2["stack_bytes"].get(k)}
+                                 for k in os_["stack_bytes"]}}
+    t = doc["tradeoff"]
+    r = t["O2_vs_Os"]
+    # the trade-off in words, from the figures above (nothing typed in)
+    t["summary"] = (
+        f"-O2 takes {100 * (1 - r['filter_step_insn_ratio']):.0f} % fewer instructions per filter step "
+        f"({t['insn_per_filter_step']['O2']} against {t['insn_per_filter_step']['Os']}) and "
+        f"{100 * (1 - r['smoothed_record_insn_ratio']):.0f} % fewer per smoothed record "
+        f"({t['insn_per_smoothed_record']['O2']} against {t['insn_per_smoothed_record']['Os']}) "
+        f"for {r['text_ratio']:.2f} times the code ({t['core_text_bytes']['O2']} against "
+        f"{t['core_text_bytes']['Os']} bytes of text); worst painted stack "
+        f"{t['stack_worst_bytes']['O2']} against {t['stack_worst_bytes']['Os']} bytes "
+        f"({o2['stack_worst'][0]} / {os_['stack_worst'][0]}).")
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(doc, indent=2) + "\n")
     print(f"{'':34} {'-Os':>10} {'-O2':>10}")
-    t = doc["tradeoff"]
     for k in ("insn_per_filter_step", "insn_per_smoothed_record", "core_text_bytes", "stack_worst_bytes"):
         print(f"{k:34} {t[k]['Os']:>10} {t[k]['O2']:>10}")
     print("stack high-water per call (-Os / -O2, bytes):")
@@ -119,6 +132,7 @@ def main():
     for k, v in po["insn_per_call"].items():
         print(f"  {k:32} {v['insn_per_call']:>10} {p2['insn_per_call'][k]['insn_per_call']:>10}")
     print(f"largest -fstack-usage frame (-Os): {os_['largest_frames'][0]}")
+    print(t["summary"])
     print(f"wrote {a.out}")
 
 

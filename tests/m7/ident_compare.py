@@ -6,8 +6,10 @@ solutions (124-byte rows).  Identical: one pass.  Different: one failure,
 naming the first differing record and field with both values and their
 distance in ulps, and how many records/fields differ.
 
-Usage: ident_compare.py DIR RESULT_FILE MISSION...
-Writes RESULT_FILE as "passed N failed M" plus reason lines (the format of
+Usage: ident_compare.py [--tag=T] DIR RESULT_FILE MISSION...
+T (default m7) names the outputs compared with the host's: T-fwd-*.bin etc.
+(scalar: the host's core built with -DLKF_NO_VECTOR, lkf.c's scalar kernels
+as the M7 runs them, without QEMU).  Writes RESULT_FILE as "passed N failed M" plus reason lines (the format of
 tests/m7/run_m7.sh's .res files)."""
 import math
 import struct
@@ -35,6 +37,9 @@ def ulps(a, b, code):
     return abs(ia - ib)
 
 
+TAG = "m7"
+
+
 def compare(what, host, m7, layout):
     fmt = "<" + "".join(c for _, c in layout)
     size = struct.calcsize(fmt)
@@ -60,23 +65,28 @@ def compare(what, host, m7, layout):
                 if first is None:
                     first = (k, name, x, y, u)
     if nh != nm:
-        return f"{what}: host has {nh} records, M7 {nm}" + (f"; first difference at record {first[0]}" if first else "")
+        return f"{what}: host has {nh} records, {TAG} {nm}" + (f"; first difference at record {first[0]}" if first else "")
     if first is None:
         return None
     k, name, x, y, u = first
     ustr = f", {u} ulp" if u is not None else ""
-    return (f"{what}: first difference at record {k} field {name}: host {x!r} M7 {y!r}{ustr}; "
+    return (f"{what}: first difference at record {k} field {name}: host {x!r} {TAG} {y!r}{ustr}; "
             f"{nrec} of {nh} records, {nfield} fields differ, worst {worst} ulp")
 
 
 def main():
-    d, out, missions = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3:]
+    global TAG
+    args = sys.argv[1:]
+    if args and args[0].startswith("--tag="):
+        TAG = args.pop(0)[len("--tag="):]
+    d, out, missions = Path(args[0]), Path(args[1]), args[2:]
     passed = failed = 0
     reasons = []
     for m in missions:
         for kind, layout in (("fwd", FWD), ("smo", SMO)):
-            what = f"ident {m} {'forward records' if kind == 'fwd' else 'smoothed solutions'}"
-            ph, pm = d / f"host-{kind}-{m}.bin", d / f"m7-{kind}-{m}.bin"
+            what = (f"ident{'' if TAG == 'm7' else '-' + TAG} {m} "
+                    f"{'forward records' if kind == 'fwd' else 'smoothed solutions'}")
+            ph, pm = d / f"host-{kind}-{m}.bin", d / f"{TAG}-{kind}-{m}.bin"
             if not ph.exists() or not pm.exists():
                 failed += 1
                 reasons.append(f"{what}: missing {ph if not ph.exists() else pm}")
@@ -88,9 +98,9 @@ def main():
             else:
                 passed += 1
                 print(f"{what}: identical ({ph.stat().st_size} B)")
-        sh, sm = d / f"host-sum-{m}.txt", d / f"m7-sum-{m}.txt"
+        sh, sm = d / f"host-sum-{m}.txt", d / f"{TAG}-sum-{m}.txt"
         if sh.exists() and sm.exists() and sh.read_text() != sm.read_text():
-            reasons.append(f"ident {m} counters: host '{sh.read_text().strip()}' M7 '{sm.read_text().strip()}'")
+            reasons.append(f"ident {m} counters: host '{sh.read_text().strip()}' {TAG} '{sm.read_text().strip()}'")
             failed += 1
     for r in reasons:
         print(r)
