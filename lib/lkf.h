@@ -43,7 +43,11 @@
  * compiler fuses the same multiply-adds in both: tests/test_lkf_fastn.c
  * checks it for the build at hand (bit-identical for the x86-64 vector
  * build; the scalar fallback with -ffp-contract=fast may differ in the last
- * bit).  When compiled with -Os only the runtime-n path is built.
+ * bit).  When compiled with -Os only the runtime-n path is built.  On a
+ * target without SIMD for doubles (the Cortex-M7) the kernels are plain
+ * loops on the rows where they lie, skipping the padding and the triangles
+ * nothing reads; the same operations on every element that is read, so the
+ * same bits (test-m7 checks it against the host).
  *
  * Storage record k (see lkf_store / lkf_load), little or native endian as the
  * machine writes doubles, size lkf_record_size(n, user_bytes):
