@@ -43,10 +43,14 @@ const char *aidnav_status_str(aidnav_status_t s)
 
 static int fin(double v) { return v - v == 0.0; }
 
+/* fmod(a, 2 pi) is a itself for |a| < 2 pi (fmod is exact): the libm call
+ * is skipped then, the result is the same. */
+static double fmod_2pi(double a) { return fabs(a) < TWO_PI ? a : fmod(a, TWO_PI); }
+
 static double wrap_pi(double a)
 {
     /* (-pi, pi] */
-    a = fmod(a, TWO_PI);
+    a = fmod_2pi(a);
     if (a > PI) a -= TWO_PI;
     else if (a <= -PI) a += TWO_PI;
     return a;
@@ -54,30 +58,38 @@ static double wrap_pi(double a)
 
 static double wrap_2pi(double a)
 {
-    a = fmod(a, TWO_PI);
+    a = fmod_2pi(a);
     if (a < 0.0) a += TWO_PI;
     if (a >= TWO_PI) a -= TWO_PI;
     return a;
 }
 
-/* WGS-84 meridian (M) and prime-vertical (N) radii of curvature. */
-static void radii(double lat, double *RM, double *RN)
+/* WGS-84 meridian (M) and prime-vertical (N) radii of curvature at the
+ * latitude whose sine is s. */
+static void radii_s(double s, double *RM, double *RN)
 {
-    double s, w, sw;
-    aidnav_sincos(lat, &s, NULL);
+    double w, sw;
     w = 1.0 - WGS84_E2 * s * s;
     sw = sqrt(w);
     *RN = WGS84_A / sw;
     *RM = WGS84_A * (1.0 - WGS84_E2) / (w * sw);
 }
 
-/* R_nb = Rz(psi) Ry(theta) Rx(phi) (ZYX Euler, §2). */
-static void rot_nb(double phi, double theta, double psi, double R[3][3])
+static void radii(double lat, double *RM, double *RN)
 {
-    double cf, sf, ct, st, cp, sp;
-    aidnav_sincos(phi, &sf, &cf);
-    aidnav_sincos(theta, &st, &ct);
-    aidnav_sincos(psi, &sp, &cp);
+    double s;
+    aidnav_sincos(lat, &s, NULL);
+    radii_s(s, RM, RN);
+}
+
+/* R_nb = Rz(psi) Ry(theta) Rx(phi) (ZYX Euler, §2), from the sine and
+ * cosine of each angle (sc[0] = sin, sc[1] = cos): the navigator holds
+ * those of roll, pitch and compass heading, computed once per sample. */
+static void rot_nb(const double phi_sc[2], const double theta_sc[2], const double psi_sc[2],
+                   double R[3][3])
+{
+    const double sf = phi_sc[0], cf = phi_sc[1], st = theta_sc[0], ct = theta_sc[1];
+    const double sp = psi_sc[0], cp = psi_sc[1];
     R[0][0] = cp * ct;
     R[0][1] = cp * st * sf - sp * cf;
     R[0][2] = cp * st * cf + sp * sf;
@@ -190,6 +202,10 @@ aidnav_status_t aidnav_init(aidnav_t *nav, const aidnav_config_t *cfg,
     /* chi-square quantile for 2 degrees of freedom: -2 ln(1 - p) */
     nav->gate_threshold = -2.0 * log1p(-cfg->gate_probability);
     nav->t_prev = INT64_MIN;
+    aidnav_sincos(nav->roll, &nav->sc_roll[0], &nav->sc_roll[1]);
+    aidnav_sincos(nav->pitch, &nav->sc_pitch[0], &nav->sc_pitch[1]);
+    aidnav_sincos(nav->heading_c, &nav->sc_heading_c[0], &nav->sc_heading_c[1]);
+    aidnav_sincos(nav->origin_lat, NULL, &nav->cos_lat0);
     return AIDNAV_OK;
 }
 
@@ -287,6 +303,17 @@ static aidnav_status_t write_pending(const aidnav_t *nav)
     return AIDNAV_OK;
 }
 
+/* The filter's prediction over the pending step, from its user bytes (the
+ * same matrices as the RTS pass rebuilds); F, Q, u and F P in the
+ * navigator's workspace, not on the stack. */
+static void predict_step(aidnav_t *nav)
+{
+    step_matrices(&nav->mc, &nav->cache, nav->step_user, &nav->ws.step.F, nav->ws.step.Q,
+                  nav->ws.step.u);
+    lkf_predict_ws(&nav->kf, &nav->ws.step.F, nav->ws.step.Q, nav->ws.step.u,
+                   nav->ws.step.G);   /* inputs finite by construction */
+}
+
 /*
  * §5a: widen the covariance of p_N, p_E, psi by add[] (rounded to float, as
  * the record keeps it) as a zero-length step of its own: the pending step
@@ -299,8 +326,6 @@ static aidnav_status_t write_pending(const aidnav_t *nav)
  */
 static void inflate(aidnav_t *nav, const double add[3], uint32_t why)
 {
-    lkf_sparse_t F;
-    double Q[LKF_NPACK(NAV7_N)], u[NAV7_N];
     float a[3];
     int i;
     for (i = 0; i < 3; i++) a[i] = (float)add[i];
@@ -325,8 +350,7 @@ static void inflate(aidnav_t *nav, const double add[3], uint32_t why)
         nav->kf = nav->pre[nav->n_pre - 1].kf;
     }
     user_encode(nav->step_user, a, 0, why, 0);
-    step_matrices(&nav->mc, &nav->cache, nav->step_user, &F, Q, u);
-    lkf_predict(&nav->kf, &F, Q, u);
+    predict_step(nav);
 }
 
 /* ---- computed quantities (§2, §3) --------------------------------------- */
@@ -335,7 +359,7 @@ static void update_velocity(aidnav_t *nav)
 {
     double R[3][3];
     int i;
-    rot_nb(nav->roll, nav->pitch, nav->heading_c, R);
+    rot_nb(nav->sc_roll, nav->sc_pitch, nav->sc_heading_c, R);
     for (i = 0; i < 2; i++)
         nav->v_n[i] = R[i][0] * nav->vel_b[0] + R[i][1] * nav->vel_b[1] +
                       R[i][2] * nav->vel_b[2];
@@ -343,7 +367,7 @@ static void update_velocity(aidnav_t *nav)
 
 static void update_psi_dot(aidnav_t *nav)
 {
-    double R[3][3], w_in[3], w_nb[3], RM, RN, sL, cL, sr, cr, cpt;
+    double R[3][3], w_in[3], w_nb[3], RM, RN, sL, cL, sc_psi[2];
     const double L = nav->origin_lat + nav->p_dr[0] / nav->RM0;
     const double h = -nav->depth;
     int i;
@@ -351,19 +375,18 @@ static void update_psi_dot(aidnav_t *nav)
         nav->psi_dot = 0.0;
         return;
     }
-    radii(L, &RM, &RN);
     aidnav_sincos(L, &sL, &cL);
+    radii_s(sL, &RM, &RN);
     /* w_in = w_ie + w_en (NED); tan L as sin L / cos L (|L| < pi/2) */
     w_in[0] = OMEGA_E * cL + nav->v_n[1] / (RN + h);
     w_in[1] = -nav->v_n[0] / (RM + h);
     w_in[2] = -OMEGA_E * sL - nav->v_n[1] * (sL / cL) / (RN + h);
-    rot_nb(nav->roll, nav->pitch, nav->psi_g, R);
+    aidnav_sincos(nav->psi_g, &sc_psi[0], &sc_psi[1]);
+    rot_nb(nav->sc_roll, nav->sc_pitch, sc_psi, R);
     /* w_nb = w_ib - R_nb' w_in */
     for (i = 0; i < 3; i++)
         w_nb[i] = nav->rate[i] - (R[0][i] * w_in[0] + R[1][i] * w_in[1] + R[2][i] * w_in[2]);
-    aidnav_sincos(nav->roll, &sr, &cr);
-    aidnav_sincos(nav->pitch, NULL, &cpt);
-    nav->psi_dot = (w_nb[1] * sr + w_nb[2] * cr) / cpt;
+    nav->psi_dot = (w_nb[1] * nav->sc_roll[0] + w_nb[2] * nav->sc_roll[1]) / nav->sc_pitch[1];
 }
 
 static uint32_t attitude_flag(const aidnav_t *nav, int64_t t)
@@ -420,8 +443,6 @@ static aidnav_status_t step_prepare(const aidnav_t *nav, int64_t t)
 /* After integrate(nav, t): propagate the filter to t (the new pending step). */
 static void step_commit(aidnav_t *nav, int64_t t)
 {
-    lkf_sparse_t F;
-    double Q[LKF_NPACK(NAV7_N)], u[NAV7_N];
     float du[3];
     const int64_t dt_us = t - nav->t_step;
     const double dt = (double)dt_us * 1e-6;
@@ -475,8 +496,7 @@ static void step_commit(aidnav_t *nav, int64_t t)
     nav->count.steps++;
     nav->n_pre = 0;                   /* written by step_prepare */
     user_encode(nav->step_user, du, dt_us, nl16, 0);
-    step_matrices(&nav->mc, &nav->cache, nav->step_user, &F, Q, u);
-    lkf_predict(&nav->kf, &F, Q, u);   /* inputs finite by construction */
+    predict_step(nav);
 
     nav->t_step = t;
     nav->nolock_step = 0.0;
@@ -547,6 +567,8 @@ aidnav_status_t aidnav_attitude(aidnav_t *nav, const aidnav_attitude_in_t *s)
     sample_advance(nav, S_ATT, s->utime, step);
     nav->roll = s->roll;
     nav->pitch = s->pitch;
+    aidnav_sincos(nav->roll, &nav->sc_roll[0], &nav->sc_roll[1]);
+    aidnav_sincos(nav->pitch, &nav->sc_pitch[0], &nav->sc_pitch[1]);
     for (i = 0; i < 3; i++) nav->rate[i] = s->rate[i];
     nav->have_attitude = 1;
     nav->t_attitude = s->utime;
@@ -618,6 +640,7 @@ aidnav_status_t aidnav_heading_r(aidnav_t *nav, const aidnav_heading_in_t *s,
     if ((st = sample_check(nav, S_HEAD, s->utime, 1, &step)) != AIDNAV_OK) return st;
     sample_advance(nav, S_HEAD, s->utime, step);
     nav->heading_c = wrap_2pi(s->heading + nav->cfg.declination);
+    aidnav_sincos(nav->heading_c, &nav->sc_heading_c[0], &nav->sc_heading_c[1]);
     nav->have_heading = 1;
     nav->count.heading++;
     update_velocity(nav);
@@ -643,16 +666,16 @@ aidnav_status_t aidnav_heading_r(aidnav_t *nav, const aidnav_heading_in_t *s,
 
 /* The fix's reference-point position in local metres and its white sigmas. */
 static void fix_local(const aidnav_t *nav, const aidnav_fix_in_t *s, double lat0,
-                      double lon0, double RM0, double RN0, double p[2], double sw[2])
+                      double lon0, double RM0, double RN0, double c0 /* cos lat0 */,
+                      double p[2], double sw[2])
 {
-    double R[3][3], slant, sig, c0;
+    double R[3][3], slant, sig;
     const double *r = nav->cfg.lever_transponder;
     int i;
-    aidnav_sincos(lat0, NULL, &c0);
     p[0] = (s->latitude - lat0) * RM0;
     p[1] = wrap_pi(s->longitude - lon0) * RN0 * c0;
     /* transponder at p + R_nb r_tp (§6), with held attitude and compass */
-    rot_nb(nav->roll, nav->pitch, nav->heading_c, R);
+    rot_nb(nav->sc_roll, nav->sc_pitch, nav->sc_heading_c, R);
     for (i = 0; i < 2; i++) p[i] -= R[i][0] * r[0] + R[i][1] * r[1] + R[i][2] * r[2];
     slant = s->slant_range > 0.0 ? s->slant_range
             : s->depth > 0.0     ? s->depth
@@ -664,23 +687,30 @@ static void fix_local(const aidnav_t *nav, const aidnav_fix_in_t *s, double lat0
     sw[1] = s->sigma_east > 0.0 ? s->sigma_east : sig;
 }
 
+/* (Not inlined into aidnav_fix: its x0, P0 would stay in aidnav_fix's
+ * frame under every later update.) */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
 static aidnav_status_t initialise(aidnav_t *nav, const aidnav_fix_in_t *s,
                                   aidnav_fix_result_t *res)
 {
-    double lat0 = s->latitude, lon0 = s->longitude, RM0, RN0, p[2], sw[2];
+    double lat0 = s->latitude, lon0 = s->longitude, RM0, RN0, c0, p[2], sw[2];
     double x0[NAV7_N], P0[NAV7_N * NAV7_N];
     if (nav->cfg.use_origin) {
         lat0 = nav->cfg.origin_latitude;
         lon0 = nav->cfg.origin_longitude;
     }
     radii(lat0, &RM0, &RN0);
-    fix_local(nav, s, lat0, lon0, RM0, RN0, p, sw);
+    aidnav_sincos(lat0, NULL, &c0);
+    fix_local(nav, s, lat0, lon0, RM0, RN0, c0, p, sw);
     nav7_initial(&nav->mc, p, sw, nav->heading_c, x0, P0);
     if (lkf_init(&nav->kf, NAV7_N, x0, P0) != LKF_OK) return AIDNAV_E_NUMERIC;
     nav->origin_lat = lat0;
     nav->origin_lon = lon0;
     nav->RM0 = RM0;
     nav->RN0 = RN0;
+    nav->cos_lat0 = c0;
     nav->initialised = 1;
     nav->t_init = nav->t_step = nav->t_prev = s->utime;
     nav->t_last_fix_used = s->utime;
@@ -741,7 +771,7 @@ aidnav_status_t aidnav_fix(aidnav_t *nav, const aidnav_fix_in_t *s,
     sample_advance(nav, S_FIX, s->utime, step);
     nav->count.fix++;
 
-    fix_local(nav, s, nav->origin_lat, nav->origin_lon, nav->RM0, nav->RN0, p, sw);
+    fix_local(nav, s, nav->origin_lat, nav->origin_lon, nav->RM0, nav->RN0, nav->cos_lat0, p, sw);
     nav7_rows_fix(H);
     R[0] = sw[0] * sw[0];
     R[1] = R[2] = 0.0;
@@ -793,17 +823,15 @@ aidnav_status_t aidnav_fix(aidnav_t *nav, const aidnav_fix_in_t *s,
 void aidnav_to_latlon(const aidnav_t *nav, double north, double east,
                       double *lat, double *lon)
 {
-    double c0;
-    aidnav_sincos(nav->origin_lat, NULL, &c0);
     *lat = nav->origin_lat + north / nav->RM0;
-    *lon = wrap_pi(nav->origin_lon + east / (nav->RN0 * c0));
+    *lon = wrap_pi(nav->origin_lon + east / (nav->RN0 * nav->cos_lat0));
 }
 
 static void fill_solution(const aidnav_t *nav, int64_t t, const double *x,
-                          const double *Pm /* LKF_NMAX x LKF_NMAX */, uint32_t flags,
-                          aidnav_solution_t *o)
+                          const double *Pm /* rows `stride` doubles apart */, int stride,
+                          uint32_t flags, aidnav_solution_t *o)
 {
-#define P(i, j) Pm[(i) * LKF_NMAX + (j)]
+#define P(i, j) Pm[(i) * stride + (j)]
     memset(o, 0, sizeof *o);
     o->utime = t;
     o->north = x[NAV7_PN];
@@ -868,7 +896,7 @@ aidnav_status_t aidnav_solution(const aidnav_t *nav, aidnav_solution_t *out)
         memcpy(&w, nav->pre[i].user + 12, 8);
         flags = epoch_flags(flags, (uint32_t)(w >> 56));
     }
-    fill_solution(nav, nav->t_step, nav->kf.x, &nav->kf.P[0][0], flags, out);
+    fill_solution(nav, nav->t_step, nav->kf.x, &nav->kf.P[0][0], LKF_NMAX, flags, out);
     return AIDNAV_OK;
 }
 
@@ -937,49 +965,53 @@ aidnav_status_t aidnav_finish(aidnav_t *nav)
     return AIDNAV_OK;
 }
 
-aidnav_status_t aidnav_smooth(aidnav_t *nav, aidnav_solution_fn cb, void *ctx)
+/* The smoothed records forward, as solutions through cb: utime from the
+ * step lengths.  A solution is held until the next record shows it is not
+ * superseded by an inflation record of its own time (§5a); those merge
+ * their flags.  (A frame of its own, not under lkf_smooth's.) */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static aidnav_status_t deliver(const aidnav_t *nav, aidnav_solution_fn cb, void *ctx)
 {
     aidnav_solution_t sol;
-    double x[NAV7_N], Pf[NAV7_N * NAV7_N], P[LKF_NMAX][LKF_NMAX];
+    double x[NAV7_N], P[NAV7_N * NAV7_N];
     uint8_t ub[AIDNAV_USER_BYTES];
-    int64_t t;
+    int64_t t = nav->t_init;
     uint64_t k;
-    lkf_status_t ls;
-    int i, j;
-    if (!nav || !cb) return AIDNAV_E_ARG;
-    if (!nav->finished || nav->smoothed) return AIDNAV_E_ARG;
     memset(&sol, 0, sizeof sol);
-    ls = lkf_smooth(&nav->rts, &nav->store, NAV7_N, AIDNAV_USER_BYTES,
-                    nav->count.steps, rts_transition, nav);
-    nav->smoothed = 1;
-    if (ls == LKF_E_STORAGE) return AIDNAV_E_STORAGE;
-    if (ls != LKF_OK) return AIDNAV_E_NUMERIC;
-    /* Forward over the smoothed records: utime from the step lengths.  A
-     * solution is held until the next record shows it is not superseded by
-     * an inflation record of its own time (§5a); those merge their flags. */
-    t = nav->t_init;
-    memset(P, 0, sizeof P);
     for (k = 0; k < nav->count.steps; k++) {
         double du[3];
         int64_t dt_us;
         uint32_t nl, flags;
-        if (lkf_load(&nav->store, NAV7_N, AIDNAV_USER_BYTES, k, x, Pf, ub) != LKF_OK)
+        if (lkf_load(&nav->store, NAV7_N, AIDNAV_USER_BYTES, k, x, P, ub) != LKF_OK)
             return AIDNAV_E_STORAGE;
         user_decode(ub, du, &dt_us, &nl, &flags);
         t += dt_us;
-        for (i = 0; i < NAV7_N; i++)
-            for (j = 0; j < NAV7_N; j++) P[i][j] = Pf[i * NAV7_N + j];
         if (k > 0 && dt_us == 0) {
             uint32_t merged = epoch_flags(sol.flags, flags);
             if (nl & AIDNAV_INFL_GAP) merged |= AIDNAV_F_GAP;
-            fill_solution(nav, t, x, &P[0][0], merged, &sol);
+            fill_solution(nav, t, x, P, NAV7_N, merged, &sol);
             continue;
         }
         if (k > 0 && cb(ctx, &sol) != 0) return AIDNAV_E_CALLBACK;
-        fill_solution(nav, t, x, &P[0][0], flags | AIDNAV_F_SMOOTHED, &sol);
+        fill_solution(nav, t, x, P, NAV7_N, flags | AIDNAV_F_SMOOTHED, &sol);
     }
     if (nav->count.steps > 0 && cb(ctx, &sol) != 0) return AIDNAV_E_CALLBACK;
     return AIDNAV_OK;
+}
+
+aidnav_status_t aidnav_smooth(aidnav_t *nav, aidnav_solution_fn cb, void *ctx)
+{
+    lkf_status_t ls;
+    if (!nav || !cb) return AIDNAV_E_ARG;
+    if (!nav->finished || nav->smoothed) return AIDNAV_E_ARG;
+    ls = lkf_smooth(&nav->ws.rts, &nav->store, NAV7_N, AIDNAV_USER_BYTES,
+                    nav->count.steps, rts_transition, nav);
+    nav->smoothed = 1;
+    if (ls == LKF_E_STORAGE) return AIDNAV_E_STORAGE;
+    if (ls != LKF_OK) return AIDNAV_E_NUMERIC;
+    return deliver(nav, cb, ctx);
 }
 
 aidnav_status_t aidnav_resume(aidnav_t *nav, const aidnav_config_t *cfg,
@@ -994,6 +1026,7 @@ aidnav_status_t aidnav_resume(aidnav_t *nav, const aidnav_config_t *cfg,
     nav->origin_lat = origin_latitude;
     nav->origin_lon = origin_longitude;
     radii(origin_latitude, &nav->RM0, &nav->RN0);
+    aidnav_sincos(origin_latitude, NULL, &nav->cos_lat0);
     nav->initialised = 1;
     nav->finished = 1;
     nav->t_init = t_init;
