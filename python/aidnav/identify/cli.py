@@ -2,11 +2,16 @@
 
     aidnav-identify allan LOG --sensor compass|gyro|fix|dvl[,...] [--reference ...]
                     [--config F] [-o OUT.ini] [--figure F.png] [--json F]
+    aidnav-identify mission LOG... [--params KEY,...] [--config F] [-o OUT.ini]
+                    [--truth KEY=V,...] [--scheduler ADDR] [--workers N]
 
 `allan`: the Allan deviation of a static record's sensor error, the fit of
 white noise + first-order Gauss-Markov with 95 % intervals (parametric
 bootstrap), the checks that the record is static, and the INI keys it
-implies.  docs/IDENTIFY.md: the procedure on a real vehicle.
+implies.  `mission`: maximum-likelihood estimates of error-model keys from
+missions (the binding's innovation log-likelihood, several missions
+jointly, on Dask when there are several: mission_cli.py).
+docs/IDENTIFY.md: the procedure on a real vehicle.
 """
 from __future__ import annotations
 
@@ -91,6 +96,8 @@ def build_parser():
                         "(default 40)")
     a.add_argument("--seed", type=int, default=1, help="seed of the bootstrap (default 1)")
     a.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    from aidnav.identify import mission_cli
+    mission_cli.add_parser(sub, argparse.RawDescriptionHelpFormatter)
     return p
 
 
@@ -247,8 +254,11 @@ def main(argv=None):
     p = build_parser()
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
     if args.mode is None:
-        p.error("a MODE is required: allan")
+        p.error("a MODE is required: allan or mission")
     cli.install_signal_cleanup()
+    if args.mode == "mission":
+        from aidnav.identify import mission_cli
+        return mission_cli.main(args)
     return allan_main(args)
 
 

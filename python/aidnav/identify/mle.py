@@ -38,6 +38,8 @@ class MLResult:
     evaluations: int
     identifiable: dict = field(default_factory=dict)
     profiles: dict = field(default_factory=dict)   # name -> (values, profile loglik)
+    at_bound: list = field(default_factory=list)   # estimates on their search bound
+    limits: dict = field(default_factory=dict)     # name -> the search's (lo, hi)
 
     def interval(self, name, z=1.959963984540054):
         v, s = self.values[name], self.se_log[name]
@@ -58,79 +60,198 @@ class _Counted:
         return -ll
 
 
-def _maximise(f, theta0, lb, ub):
+def _bounds(names, centre, span, limits):
+    """log-space bounds: [centre/span, centre*span] within limits[name] =
+    (lo, hi) in INI units (the config's plausible range), when given."""
+    c = np.log([centre[k] for k in names])
+    lb, ub = c - math.log(span), c + math.log(span)
+    for i, k in enumerate(names):
+        lo, hi = (limits or {}).get(k, (0.0, math.inf))
+        if lo > 0:
+            lb[i] = max(lb[i], math.log(lo))
+        if math.isfinite(hi):
+            ub[i] = min(ub[i], math.log(hi))
+    return lb, ub
+
+
+def _curvature(f, theta, lb, ub, h=0.05):
+    """Diagonal second differences of f at theta (2n + 1 evaluations),
+    steps kept inside the bounds: the scales of the search."""
+    f0 = f(theta)
+    d = np.zeros(len(theta))
+    for i in range(len(theta)):
+        hi = min(h, 0.5 * (ub[i] - lb[i]))
+        c = min(max(theta[i], lb[i] + hi), ub[i] - hi)
+        e = np.zeros(len(theta)); e[i] = hi
+        t = theta.copy(); t[i] = c
+        ft = f0 if c == theta[i] else f(t)
+        d[i] = (f(t + e) - 2 * ft + f(t - e)) / (hi * hi)
+    return d
+
+
+def _maximise(f, theta0, lb, ub, scale=None):
+    """L-BFGS-B on -loglik over z = (theta - theta0) / scale: the logs of
+    the parameters scaled to unit curvature at the start (the curvatures of
+    a mission likelihood span 1e4), which takes the search from hundreds of
+    evaluations to tens.  Stops when an iteration gains less than 1e-10
+    relative (1e-5 of a loglik of 1e5: far below the 0.5 that one standard
+    error is)."""
     from scipy.optimize import minimize
-    res = minimize(f, theta0, method="L-BFGS-B", bounds=list(zip(lb, ub)),
-                   options=dict(maxiter=500, ftol=1e-12, gtol=1e-8, eps=1e-5))
-    return res.x, -res.fun
+    n = len(theta0)
+    if scale is None:
+        d = _curvature(f, theta0, lb, ub)
+        scale = 1.0 / np.sqrt(np.clip(d, 1.0, None))     # at most 1 (flat: unit log)
+    zl, zu = (lb - theta0) / scale, (ub - theta0) / scale
+    g = lambda z: f(theta0 + scale * z)
+    res = minimize(g, np.zeros(n), method="L-BFGS-B", bounds=list(zip(zl, zu)),
+                   options=dict(maxiter=500, ftol=1e-10, gtol=1e-6, eps=1e-4))
+    return np.clip(theta0 + scale * res.x, lb, ub), -res.fun
 
 
-def hessian(f, theta, h=1e-3):
-    """Central-difference Hessian of f at theta (f(theta) = -loglik)."""
+def hessian(f, theta, h=1e-3, gradient=False):
+    """Central-difference Hessian of f at theta (f(theta) = -loglik); with
+    gradient=True also the central-difference gradient (from the same
+    evaluations)."""
     n = len(theta)
     H = np.zeros((n, n))
+    g = np.zeros(n)
     f0 = f(theta)
+    fp, fm = np.zeros(n), np.zeros(n)
     for i in range(n):
         ei = np.zeros(n); ei[i] = h
-        H[i, i] = (f(theta + ei) - 2 * f0 + f(theta - ei)) / (h * h)
+        fp[i], fm[i] = f(theta + ei), f(theta - ei)
+        H[i, i] = (fp[i] - 2 * f0 + fm[i]) / (h * h)
+        g[i] = (fp[i] - fm[i]) / (2 * h)
         for j in range(i):
             ej = np.zeros(n); ej[j] = h
             H[i, j] = H[j, i] = (f(theta + ei + ej) - f(theta + ei - ej)
                                  - f(theta - ei + ej) + f(theta - ei - ej)) / (4 * h * h)
-    return H
+    return (H, g, f0) if gradient else H
 
 
-def fit(loglik, start: dict, *, fixed=None, span=100.0, progress=None) -> MLResult:
+def fit(loglik, start: dict, *, fixed=None, span=100.0, limits=None, progress=None,
+        h=1e-3) -> MLResult:
     """Maximum-likelihood estimates of the keys of `start` (their start
-    values), the keys of `fixed` held.  Searched in [start/span, start*span]."""
+    values), the keys of `fixed` held.  Searched in [start/span, start*span]
+    (within limits[key] = (lo, hi), when given).  After the search one
+    Newton step from the Hessian's own evaluations polishes the maximum
+    (kept when it gains); the standard errors are those of that Hessian.  A
+    parameter whose estimate lies within 2h of its search bound gets no
+    standard error (at_bound: it is outside what the search allowed or not
+    seen at all)."""
     names = list(start)
     f = _Counted(loglik, names, fixed)
     theta0 = np.log([start[k] for k in names])
-    lb, ub = theta0 - math.log(span), theta0 + math.log(span)
+    lb, ub = _bounds(names, start, span, limits)
+    theta0 = np.clip(theta0, lb, ub)
     theta, ll = _maximise(f, theta0, lb, ub)
     if progress:
-        progress(f"maximum {ll:.6g} after {f.n} evaluations")
-    H = hessian(f, theta)
-    # a parameter the likelihood does not see (curvature < FLAT per unit of
-    # log) has no standard error (inf); the others' come from the rest of H
+        progress(f"search: maximum {ll:.10g} after {f.n} evaluations")
+    inner = np.flatnonzero((theta - lb > 2 * h) & (ub - theta > 2 * h))
     se = np.full(len(names), np.inf)
-    keep = np.flatnonzero(np.diag(H) > FLAT)
-    if len(keep):
+    if len(inner):
+        def fi(sub, theta=theta):
+            t = theta.copy(); t[inner] = sub
+            return f(t)
+        H, g, f0 = hessian(fi, theta[inner], h, gradient=True)
         try:
-            cov = np.linalg.inv(H[np.ix_(keep, keep)])
-            d = np.diag(cov)
-            se[keep] = np.where(d > 0, np.sqrt(np.abs(d)), np.inf)
+            w, _ = np.linalg.eigh(H)
+            if np.all(w > 0):
+                step = -np.linalg.solve(H, g)
+                t = theta.copy(); t[inner] += step
+                t = np.clip(t, lb, ub)
+                ft = f(t)
+                if ft < f0:
+                    theta, ll = t, -ft
+                    if progress:
+                        progress(f"Newton step: maximum {ll:.10g}")
         except np.linalg.LinAlgError:
             pass
-    return MLResult(names, {k: math.exp(t) for k, t in zip(names, theta)}, ll,
-                    dict(zip(names, se)), f.n)
+        # a parameter the likelihood does not see (curvature < FLAT per unit
+        # of log) has no standard error (inf); the others' from the rest of H
+        keep = np.flatnonzero(np.diag(H) > FLAT)
+        if len(keep):
+            try:
+                cov = np.linalg.inv(H[np.ix_(keep, keep)])
+                d = np.diag(cov)
+                se[inner[keep]] = np.where(d > 0, np.sqrt(np.abs(d)), np.inf)
+            except np.linalg.LinAlgError:
+                pass
+    if progress:
+        progress(f"standard errors after {f.n} evaluations")
+    r = MLResult(names, {k: math.exp(t) for k, t in zip(names, theta)}, ll,
+                 dict(zip(names, se)), f.n)
+    r.at_bound = [names[i] for i in range(len(names)) if i not in set(inner.tolist())]
+    r.limits = {k: (math.exp(a), math.exp(b)) for k, a, b in zip(names, lb, ub)}
+    return r
 
 
-def profile(loglik, res: MLResult, *, fixed=None, span=100.0, points=9, progress=None):
-    """Profile log-likelihood of each parameter over [est/span^(1/2),
-    est*span^(1/2)] (log-spaced, `points` each side included), the others
-    re-optimised; sets res.profiles and res.identifiable."""
-    names = res.names
+def profile_point(loglik, values, names, name, value, fixed=None, span=100.0, limits=None):
+    """The profile log-likelihood at name = value: the other names
+    re-optimised from `values` (a module-level function: a Dask worker runs
+    it, the loglik it gets being picklable)."""
+    others = [k for k in names if k != name]
+    fx = dict(fixed or {})
+    fx[name] = value
+    if not others:
+        return -_Counted(loglik, [], fx)(np.zeros(0))
+    f = _Counted(loglik, others, fx)
+    start = {k: values[k] for k in others}
+    th0 = np.log([start[k] for k in others])
+    lb, ub = _bounds(others, start, span, limits)
+    _, ll = _maximise(f, np.clip(th0, lb, ub), lb, ub)
+    return ll
+
+
+def profile_grid(res: MLResult, span=100.0, points=9, limits=None):
+    """[(name, value)] of every profile point (the estimate itself, the
+    middle point, is not re-evaluated: its value is res.loglik)."""
     half = math.log(math.sqrt(span))
-    for i, name in enumerate(names):
-        others = [k for k in names if k != name]
+    out = []
+    for name in res.names:
         grid = np.log(res.values[name]) + np.linspace(-half, half, points)
-        prof = []
-        for g in grid:
-            fx = dict(fixed or {})
-            fx[name] = math.exp(g)
-            if others:
-                f = _Counted(loglik, others, fx)
-                th0 = np.log([res.values[k] for k in others])
-                _, ll = _maximise(f, th0, th0 - math.log(span), th0 + math.log(span))
-            else:
-                ll = -_Counted(loglik, [], fx)(np.zeros(0))
-            prof.append(ll)
-        prof = np.array(prof)
-        mid = points // 2
-        left_ok = np.any(res.loglik - prof[:mid] > DROP_95)
-        right_ok = np.any(res.loglik - prof[mid + 1:] > DROP_95)
-        res.profiles[name] = (np.exp(grid), prof)
+        lo, hi = (limits or {}).get(name, (0.0, math.inf))
+        grid = np.clip(grid, math.log(lo) if lo > 0 else -np.inf,
+                       math.log(hi) if math.isfinite(hi) else np.inf)
+        out += [(name, float(math.exp(g))) for i, g in enumerate(grid) if i != points // 2]
+    return out
+
+
+def profile(loglik, res: MLResult, *, fixed=None, span=100.0, points=9, limits=None,
+            progress=None, mapper=None):
+    """Profile log-likelihood of each parameter over [est/span^(1/2),
+    est*span^(1/2)] (log-spaced, `points` each side included, clipped to
+    limits), the others re-optimised; sets res.profiles and res.identifiable.
+    mapper(fn, args_list) -> results in order (default: in this process;
+    aidnav-identify maps the points over Dask workers: the points are
+    independent, so the result does not depend on who computed which)."""
+    if points < 3 or points % 2 == 0:
+        raise ValueError("profile points: an odd number >= 3")
+    grid = profile_grid(res, span, points, limits)
+    args = [(loglik, res.values, res.names, name, v, fixed, span, limits) for name, v in grid]
+    if mapper is None:
+        lls = []
+        for i, a in enumerate(args):
+            lls.append(profile_point(*a))
+            if progress:
+                progress(f"profile point {i + 1}/{len(args)}: {a[3]} = {a[4]:.6g}: {lls[-1]:.10g}")
+    else:
+        lls = mapper(profile_point, args)
+    mid = points // 2
+    k = 0
+    for name in res.names:
+        vals = [v for nm, v in grid if nm == name]
+        prof = list(lls[k:k + points - 1])
+        k += points - 1
+        vals.insert(mid, res.values[name])
+        prof.insert(mid, res.loglik)
+        vals, prof = np.array(vals), np.array(prof)
+        # a point the search found higher than the maximum: the maximum was
+        # not the maximum; the drop is measured from the best point seen
+        top = max(res.loglik, float(prof.max()))
+        left_ok = np.any(top - prof[:mid] > DROP_95)
+        right_ok = np.any(top - prof[mid + 1:] > DROP_95)
+        res.profiles[name] = (vals, prof)
         res.identifiable[name] = bool(left_ok and right_ok)
         if progress:
             progress(f"profile {name}: {'identifiable' if res.identifiable[name] else 'flat'}")
