@@ -170,14 +170,16 @@ class _Talk:
         return ll
 
 
-def identify(items, names, *, loglik, profile_points=7, mapper=None, say=None, base=None):
+def identify(items, names, *, loglik, profile_points=7, mapper=None, say=None, base=None,
+             point_loglik=None):
     """The fit and the profiles; returns the MLResult with .method."""
     from aidnav.identify import mission, mle
     limits = {k: mission.key_range(k) for k in names}
     start = {k: float(base[k]) for k in names}
     res = mle.fit(loglik, start, limits=limits, progress=say)
     if profile_points:
-        mle.profile(loglik, res, points=profile_points, limits=limits, progress=say, mapper=mapper)
+        mle.profile(loglik, res, points=profile_points, limits=limits, progress=say, mapper=mapper,
+                    point_loglik=point_loglik)
         res.method = f"profile likelihood, {profile_points} points over a factor 10 either side"
     else:
         # the quadratic approximation of the profile at a factor 10:
@@ -192,8 +194,11 @@ def identify(items, names, *, loglik, profile_points=7, mapper=None, say=None, b
     return res
 
 
-def table(res, names, default, truth):
-    head = f"  {'parameter':28s} {'default':>10s} {'identified':>12s}  {'+-2 SE interval':24s}"
+def table(res, names, default, truth, configured=False):
+    """defaults (the --config's values when one is given: where the search
+    started) / identified with +-2 SE / true side by side."""
+    head = (f"  {'parameter':28s} {'configured' if configured else 'default':>10s} "
+            f"{'identified':>12s}  {'+-2 SE interval':24s}")
     if truth:
         head += f" {'true':>10s}"
     lines = [head]
@@ -276,7 +281,8 @@ def main(args):
                 talk.say(f"decoding {len(items)} missions on the workers")
                 info = ll.info()
                 res = identify(items, names, loglik=talk, profile_points=args.profile_points,
-                               mapper=ll.mapper, say=talk.say, base=base)
+                               mapper=ll.mapper, say=talk.say, base=base,
+                               point_loglik=mission.SerialLoglik(items))
                 where = f"Dask, {len(client.scheduler_info(n_workers=-1)['workers'])} workers"
         except dask_run.ClusterError as e:
             raise CliError(str(e)) from None
@@ -300,7 +306,7 @@ def main(args):
     if ll.gated:
         print(f"  WARNING: an evaluation gated {ll.gated} fixes with the gate held open: "
               "the likelihood summed different terms")
-    print(table(res, names, default, truth))
+    print(table(res, names, default, truth, configured=bool(args.config)))
     ident = [(mission.section_of(k), k, f"{res.values[k]:.6g}",
               f"aidnav-identify mission: +-2 SE [{res.values[k] * math.exp(-Z2 * res.se_log[k]):.4g}, "
               f"{res.values[k] * math.exp(Z2 * res.se_log[k]):.4g}] (default {default[k]:g})")

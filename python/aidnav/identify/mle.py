@@ -218,17 +218,20 @@ def profile_grid(res: MLResult, span=100.0, points=9, limits=None):
 
 
 def profile(loglik, res: MLResult, *, fixed=None, span=100.0, points=9, limits=None,
-            progress=None, mapper=None):
+            progress=None, mapper=None, point_loglik=None):
     """Profile log-likelihood of each parameter over [est/span^(1/2),
     est*span^(1/2)] (log-spaced, `points` each side included, clipped to
     limits), the others re-optimised; sets res.profiles and res.identifiable.
     mapper(fn, args_list) -> results in order (default: in this process;
     aidnav-identify maps the points over Dask workers: the points are
-    independent, so the result does not depend on who computed which)."""
+    independent, so the result does not depend on who computed which); with
+    a mapper, point_loglik (default loglik) is the likelihood shipped to it:
+    a picklable one that gives the same numbers."""
     if points < 3 or points % 2 == 0:
         raise ValueError("profile points: an odd number >= 3")
     grid = profile_grid(res, span, points, limits)
-    args = [(loglik, res.values, res.names, name, v, fixed, span, limits) for name, v in grid]
+    shipped = point_loglik if (mapper is not None and point_loglik is not None) else loglik
+    args = [(shipped, res.values, res.names, name, v, fixed, span, limits) for name, v in grid]
     if mapper is None:
         lls = []
         for i, a in enumerate(args):
