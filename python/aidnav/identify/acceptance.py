@@ -28,6 +28,7 @@ import argparse
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -184,6 +185,9 @@ def main(argv=None):
     p.add_argument("--json", default="build/bench/identify-mission.json")
     p.add_argument("--table", default="build/bench/identify-mission.md")
     p.add_argument("--workdir", default=None)
+    p.add_argument("--deadline-s", type=float, default=None,
+                   help="after this many seconds, stop at the next finished seed and cancel the "
+                        "rest (the JSON and table say so); they are rewritten after every seed")
     dask_run.add_arguments(p)
     args = p.parse_args(argv)
     os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
@@ -194,32 +198,52 @@ def main(argv=None):
                            workdir=work)
     t0 = time.monotonic()
     results, failed = [], []
+    state = dict(stopped=None, nworkers=None)
+
+    def write():
+        # after every seed (a run stopped at its deadline, or killed, keeps what it had)
+        res = sorted(results, key=lambda r: r["seed"])
+        summ = summarise(res)
+        wall = time.monotonic() - t0
+        txt = table(res, summ, args.duration) if res else "no seed finished\n"
+        txt += (f"\n{len(res)} of {len(seeds)} seeds done"
+                + (f" ({state['stopped']})" if state["stopped"] else "")
+                + f"; wall {wall:.0f} s on {state['nworkers']} Dask workers"
+                + (f"; mean per seed {np.mean([r['wall_s'] for r in res]):.0f} s (fit "
+                   f"{np.mean([r['fit_s'] for r in res]):.0f} s, "
+                   f"{np.mean([r['evaluations'] for r in res]):.0f} likelihood evaluations)"
+                   if res else "") + "\n")
+        if failed:
+            txt += "\nfailed seeds: " + "; ".join(f"{f['seed']}: {f['error']}" for f in failed) + "\n"
+        for path, text in ((args.json, json.dumps(dict(
+                duration_s=args.duration, truth={k: v for k, (_, v) in TRUTH.items()},
+                profile_points=args.profile_points, workers=state["nworkers"], wall_s=wall,
+                seeds_asked=len(seeds), seeds_done=len(res), stopped=state["stopped"],
+                summary=summ, seeds=res, failed=failed), indent=1, default=float) + "\n"),
+                (args.table, txt)):
+            with open(path + ".tmp", "w") as f:
+                f.write(text)
+            os.replace(path + ".tmp", path)
+        return txt
+
     with dask_run.open_client(args, prog=PROG) as client:
-        nworkers = len(client.scheduler_info(n_workers=-1)["workers"])
-        for d in dask_run.run_items(client, fn, seeds, prog=PROG, names=[f"seed{s}" for s in seeds]):
+        state["nworkers"] = len(client.scheduler_info(n_workers=-1)["workers"])
+        gen = dask_run.run_items(client, fn, seeds, prog=PROG, names=[f"seed{s}" for s in seeds])
+        for d in gen:
             if d.ok:
                 results.append(d.value)
             else:
                 failed.append(dict(seed=d.item, error=d.error))
-    wall = time.monotonic() - t0
-    results.sort(key=lambda r: r["seed"])
-    summ = summarise(results)
-    txt = table(results, summ, args.duration)
-    txt += (f"\nwall {wall:.0f} s on {nworkers} Dask workers; mean per seed {np.mean([r['wall_s'] for r in results]):.0f} s "
-            f"(fit {np.mean([r['fit_s'] for r in results]):.0f} s, "
-            f"{np.mean([r['evaluations'] for r in results]):.0f} likelihood evaluations)\n"
-            if results else "")
-    if failed:
-        txt += "\nfailed seeds: " + "; ".join(f"{f['seed']}: {f['error']}" for f in failed) + "\n"
-    with open(args.json, "w") as f:
-        json.dump(dict(duration_s=args.duration, truth={k: v for k, (_, v) in TRUTH.items()},
-                       profile_points=args.profile_points, workers=nworkers, wall_s=wall,
-                       summary=summ, seeds=results, failed=failed), f, indent=1, default=float)
-        f.write("\n")
-    with open(args.table, "w") as f:
-        f.write(txt)
+            write()
+            if args.deadline_s and time.monotonic() - t0 > args.deadline_s \
+                    and len(results) + len(failed) < len(seeds):
+                state["stopped"] = (f"stopped at the deadline of {args.deadline_s:.0f} s, "
+                                    "the seeds not finished cancelled")
+                gen.close()            # cancels the rest (dask_run.run_items)
+                break
+    txt = write()
     print(txt)
-    os.rmdir(work) if not os.listdir(work) else None
+    shutil.rmtree(work, ignore_errors=True)     # the seeds cancelled leave their logs
     return 1 if failed else 0
 
 
