@@ -88,8 +88,9 @@ def key_range(key):
 
 
 class Prepared:
-    def __init__(self, samples, n_removed, n_fix, counts):
+    def __init__(self, samples, n_removed, n_fix, counts, refused):
         self.samples, self.n_removed, self.n_fix, self.counts = samples, n_removed, n_fix, counts
+        self.refused = refused         # {kind: (count, first index, status)} at the start
 
 
 def _key(path, base):
@@ -117,8 +118,11 @@ def prepare(path, base):
     if missing:
         raise CliError(f"{path}: no {', '.join(missing)} samples: the mission likelihood needs "
                        f"{', '.join(ch for _, ch in NEEDS)}")
+    # samples the core refuses are skipped and counted, as aidnav-smooth does
+    # (said in the summary); a model value that makes it refuse others is an
+    # error (mission_loglik)
     try:
-        r = B.run_batch(B.Config(base), s, epochs=True)
+        r = B.run_batch(B.Config(base), s, epochs=True, errors="skip")
     except B.CoreError as e:
         raise CliError(f"{path}: the core refused {e}") from None
     rej = r.filtered["utime"][(r.filtered["flags"] & F_FIX_REJECTED) != 0]
@@ -126,7 +130,7 @@ def prepare(path, base):
     keep = ~np.isin(fix["utime"], rej)
     arrays = dict(s.arrays)
     arrays["fix"] = fix[keep]
-    p = Prepared(B.Samples(**arrays), int((~keep).sum()), int(keep.sum()), counts)
+    p = Prepared(B.Samples(**arrays), int((~keep).sum()), int(keep.sum()), counts, r.refused)
     del r, s
     _CACHE[k] = p
     return p
@@ -147,11 +151,17 @@ def mission_loglik(item, values):
         cfg = B.Config(config_for(base, values))
     except B.ConfigError as e:
         raise CliError(f"{path}: {e}") from None
+    vals = ", ".join(f"{k}={v:.6g}" for k, v in values.items())
     try:
-        r = B.run_batch(cfg, p.samples, epochs=False)
+        r = B.run_batch(cfg, p.samples, epochs=False, errors="skip")
     except B.CoreError as e:
-        vals = ", ".join(f"{k}={v:.6g}" for k, v in values.items())
         raise CliError(f"{path}: the core refused {e} at {vals}") from None
+    for kind in set(r.refused) | set(p.refused):
+        n, first, status = r.refused.get(kind, (0, None, "none refused"))
+        n0 = p.refused.get(kind, (0,))[0]
+        if n != n0:
+            raise CliError(f"{path}: at {vals} the core refused {n} {kind} samples ({n0} at the "
+                           f"starting model), the first {kind}[{first}]: {status}")
     ll = r.loglik
     return float(ll.total), int(ll.n_heading), int(ll.n_fix), int(ll.n_fix_gated)
 
@@ -159,7 +169,8 @@ def mission_loglik(item, values):
 def mission_info(item):
     """What prepare() found (counts of samples, fixes removed)."""
     p = prepare(*item)
-    return dict(log=item[0], samples=p.counts, fixes_used=p.n_fix, fixes_removed=p.n_removed)
+    return dict(log=item[0], samples=p.counts, fixes_used=p.n_fix, fixes_removed=p.n_removed,
+                refused={k: list(v) for k, v in p.refused.items()})
 
 
 class SerialLoglik:

@@ -299,7 +299,9 @@ def main(args):
     for m in info:
         print(f"  {m['log']}: {m['samples']['heading']} headings, {m['fixes_used']} fixes"
               + (f" ({m['fixes_removed']} rejected by the gate at the starting model, left out)"
-                 if m['fixes_removed'] else ""))
+                 if m['fixes_removed'] else "")
+              + "".join(f"; {v[0]} {k} samples refused by the core and skipped (first {k}[{v[1]}]: {v[2]})"
+                        for k, v in m.get("refused", {}).items()))
     print(f"  maximum log-likelihood {res.loglik:.10g} after {res.evaluations} evaluations "
           f"(fit and Hessian), {wall:.0f} s, {where}")
     print(f"  identifiability: {res.method}")
