@@ -164,7 +164,11 @@ def one_run(seed, args, cores, work):
     truth = nl.decode(log, "NAV_TRUTH", aidnav.nav_t)
     if len(truth) == 0:
         raise RunError(f"seed {seed}: {mission}: no NAV_TRUTH")
-    compass = compass_errors(nl.decode(log, "HEADING", aidnav.heading_t), truth, args.model)
+    model = getattr(args, "model", None)
+    if model is None:              # a caller of one_run other than main() (aidnav-batch's tests, bench_batch)
+        from aidnav.report.cli import read_config
+        model = read_config(args.config)
+    compass = compass_errors(nl.decode(log, "HEADING", aidnav.heading_t), truth, model)
     out = {}
     for core, prog in cores.items():
         nav = os.path.join(work, f"nav-{seed}-{core}.lcmlog")
