@@ -77,10 +77,17 @@ $(VENV)/.stamp: requirements.txt
 # The checkout's package is importable in the project .venv as `aidnav` (its
 # sources, the lcm-gen types and the binding's extension under build/), as an
 # editable install would make it, without installing anything: a .pth file.
+# A .venv that is a symbolic link belongs to another checkout (a git worktree
+# sharing it): its .pth is that checkout's and is left alone (the tests set
+# PYTHONPATH to their own tree).
 $(VENV)/.checkout-pth: $(VENV)/.stamp Makefile
-	@site=$$($(VENV)/bin/python -c 'import sysconfig; print(sysconfig.get_path("purelib"))') && \
-	printf '%s\n' "$(CURDIR)/python" "$(CURDIR)/$(BUILD)/lcmgen/python" "$(CURDIR)/$(BUILD)/pyext" > "$$site/aidnav-checkout.pth"
-	@touch $@
+	@if [ -L "$(VENV)" ]; then \
+	  echo "make deps: $(VENV) is a link to another checkout's venv: its aidnav-checkout.pth is left as it is"; \
+	else \
+	  site=$$($(VENV)/bin/python -c 'import sysconfig; print(sysconfig.get_path("purelib"))') && \
+	  printf '%s\n' "$(CURDIR)/python" "$(CURDIR)/$(BUILD)/lcmgen/python" "$(CURDIR)/$(BUILD)/pyext" > "$$site/aidnav-checkout.pth" && \
+	  touch $@; \
+	fi
 
 # Each suite leaves build/test-results/<name>.txt ("passed N failed M") or a
 # JUnit XML; a suite that crashed before writing counts as one failure.
