@@ -437,6 +437,15 @@ def test_montecarlo_auto_without_the_oracle_says_c_core_only(tmp_path):
     assert "C core only" in p.stdout and "| oracle |" not in p.stdout
 
 
+def test_montecarlo_bad_config_is_one_line_exit_1(tmp_path):
+    bad = tmp_path / "bad.ini"
+    bad.write_text("[model]\nfix_colored_sigma_m = -1\n")
+    p = run(BIN / "aidnav-montecarlo", "--scenario", "paper", "--runs", "2", "--config", bad,
+            "--out", tmp_path / "mc", "--quiet", check=False)
+    assert p.returncode == 1 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert str(bad) in p.stderr and "fix_colored_sigma_m" in p.stderr
+
+
 def test_montecarlo_failing_run_is_one_line_exit_1(tmp_path):
     p = run(BIN / "aidnav-montecarlo", "--scenario", "no-such-scenario", "--runs", "2",
             "--out", tmp_path / "mc", check=False)

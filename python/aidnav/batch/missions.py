@@ -52,14 +52,18 @@ def _check_name(name, where):
                        "parts only (no '..', no absolute path)", EXIT_USAGE)
 
 
+def _read_lines(path):
+    try:
+        with open(path, encoding="utf-8") as f:
+            return f.read().splitlines()
+    except (OSError, UnicodeError) as e:
+        raise CliError(f"{path}: cannot read: {getattr(e, 'strerror', None) or e}") from None
+
+
 def read_overrides(path):
     """(section, key, value, where) of an INI fragment (mission.ini)."""
     out, section = [], None
-    try:
-        with open(path, encoding="utf-8") as f:
-            lines = f.read().splitlines()
-    except (OSError, UnicodeError) as e:
-        raise CliError(f"{path}: cannot read: {getattr(e, 'strerror', None) or e}") from None
+    lines = _read_lines(path)
     for n, raw in enumerate(lines, 1):
         line = raw.strip()
         if not line or line[0] in ";#":
@@ -96,11 +100,7 @@ def _missions_of_tree(root, prefix, exclude=None):
 def _missions_of_list(path):
     base = os.path.dirname(os.path.abspath(path))
     found = []
-    try:
-        with open(path, encoding="utf-8") as f:
-            lines = f.read().splitlines()
-    except (OSError, UnicodeError) as e:
-        raise CliError(f"{path}: cannot read: {getattr(e, 'strerror', None) or e}") from None
+    lines = _read_lines(path)
     for n, raw in enumerate(lines, 1):
         where = f"{path}:{n}"
         try:

@@ -556,9 +556,9 @@ def main(argv=None) -> int:
     from aidnav.report.cli import read_config
     try:
         args.model = read_config(args.config)      # the compass's sigma and declination for the claims
-    except nl.LogError as e:
+    except nl.LogError as e:             # bad input, as when the smoother refused it per seed
         print(f"aidnav-montecarlo: {e}", file=sys.stderr)
-        return 2
+        return 1
     out = pathlib.Path(args.out or pathlib.Path("aidnav-montecarlo") / args.scenario)
     try:
         out.mkdir(parents=True, exist_ok=True)
