@@ -20,8 +20,8 @@ SMOOTH_CFLAGS   = $(TOOL_CFLAGS) -D_GNU_SOURCE -Isrc/common -Isrc/smooth -I$(LCM
 LCMGEN_CFLAGS   = -std=gnu11 -O2 -g $(PREFIX_MAP) -w -I$(LCMGEN_C) -I$(LCM_WHEEL_INC)
 
 SMOOTH_LCMGEN_OBJS := $(patsubst %,$(SMOOTH_DIR)/lcmgen/aidnav_%.o,attitude_t depth_t dvl_t heading_t nav_t position_fix_t)
-SMOOTH_OBJS := $(patsubst %,$(SMOOTH_DIR)/%.o,lcmlog smooth_config smooth_decode utime_judge smooth_merge smooth_export smooth_encode aidnav_smooth)
-SMOOTH_HDRS := src/common/lcmlog.h src/common/smooth.h src/smooth/smooth_export.h src/smooth/smooth_encode.h src/common/smooth_decode.h src/common/utime_judge.h $(wildcard lib/*.h)
+SMOOTH_OBJS := $(patsubst %,$(SMOOTH_DIR)/%.o,lcmlog smooth_config smooth_decode utime_judge smooth_merge smooth_export smooth_encode smooth_pipe aidnav_smooth)
+SMOOTH_HDRS := src/common/lcmlog.h src/common/smooth.h src/smooth/smooth_export.h src/smooth/smooth_encode.h src/smooth/smooth_pipe.h src/common/smooth_decode.h src/common/utime_judge.h $(wildcard lib/*.h)
 
 $(SMOOTH_DIR)/lcmgen/%.o: $(LCMGEN_STAMP)
 	@mkdir -p $(@D)
@@ -73,7 +73,7 @@ test-smooth: $(BUILD)/bin/aidnav-smooth $(BUILD)/tests/aidnav-lcmdump $(BUILD)/b
 	AIDNAV_BIN="$(CURDIR)/$(BUILD)/bin" AIDNAV_LCMDUMP="$(CURDIR)/$(BUILD)/tests/aidnav-lcmdump" \
 	AIDNAV_LCM_BIN="$$($(PY) -c 'import lcm; print(lcm.LCM_BIN_DIR)' 2>/dev/null)" \
 	$(PY) -m pytest -q tests/python/test_smooth.py tests/python/test_smooth_verdict.py tests/python/test_smooth_harden.py \
-	    tests/python/test_exports.py \
+	    tests/python/test_exports.py tests/python/test_smooth_threads.py \
 	    --junitxml=$(RESULTS)/test-smooth.xml
 
 TEST_SUITES += test-lcmlog test-utime-judge test-smooth

@@ -123,6 +123,11 @@ typedef struct {
     uint8_t last_out_kind;                 /* and its kind (ties: kind order) */
     int have_out;
     int quiet_errors;                      /* do not print per-event messages */
+    /* where the per-event messages go: NULL (smooth_merge_open's default)
+     * stderr; else say(say_ctx, line), the whole line with its newline (the
+     * reader thread of aidnav-smooth hands them on in order, smooth_pipe.h) */
+    void (*say)(void *ctx, const char *line);
+    void *say_ctx;
     /* counters */
     uint64_t used[SK_N];                   /* samples handed out per kind */
     uint64_t out_of_order[SK_N];           /* utime below its channel's previous */

@@ -38,6 +38,7 @@
 
 #include <inttypes.h>
 #include <math.h>
+#include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -70,13 +71,29 @@ static int64_t be64(const uint8_t *p)
     return (int64_t)v;
 }
 
+/* A per-event message: to stderr, or whole to m->say (smooth.h). */
+static void merge_say(smooth_merge_t *m, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void merge_say(smooth_merge_t *m, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    if (!m->say) {
+        vfprintf(stderr, fmt, ap);
+    } else {
+        char line[4096];
+        vsnprintf(line, sizeof line, fmt, ap);
+        m->say(m->say_ctx, line);
+    }
+    va_end(ap);
+}
+
 static void on_bad(void *ctx, const char *path, uint64_t off, uint64_t len, const char *why)
 {
     smooth_merge_t *m = ctx;
     m->corrupt_spans++;
     m->corrupt_bytes += len;
     if (!m->quiet_errors)
-        fprintf(stderr, "%s: byte %" PRIu64 ": %s; skipped %" PRIu64 " bytes\n", path, off,
+        merge_say(m, "%s: byte %" PRIu64 ": %s; skipped %" PRIu64 " bytes\n", path, off,
                 why, len);
 }
 
@@ -275,7 +292,7 @@ static int decode_event(smooth_merge_t *m, int li, const lcmlog_event_t *ev, smo
             char got[40] = "none (shorter than 8 bytes)";
             if (ev->data_len >= 8)
                 snprintf(got, sizeof got, "0x%016" PRIx64, (uint64_t)be64(ev->data));
-            fprintf(stderr, "%s: byte %" PRIu64 ": event %" PRId64 " on %s has fingerprint %s,"
+            merge_say(m, "%s: byte %" PRIu64 ": event %" PRId64 " on %s has fingerprint %s,"
                     " not %s's 0x%016" PRIx64 ": written with another message type; refused"
                     " (further ones on this channel are only counted)\n",
                     m->path[li], ev->offset, ev->eventnum, ev->channel, got, smooth_kind_type(k),
@@ -380,7 +397,7 @@ static void refuse(smooth_merge_t *m, int li, const smooth_sample_t *s, int verd
     m->implausible[s->kind]++;
     if (m->quiet_errors || m->implausible_reported >= 5) return;
     m->implausible_reported++;
-    fprintf(stderr, "%s: byte %" PRIu64 ": %s sample at utime %" PRId64 ": implausible time "
+    merge_say(m, "%s: byte %" PRIu64 ": %s sample at utime %" PRId64 ": implausible time "
             "stamp (%s); refused%s\n", m->path[li], s->offset, smooth_kind_channel[s->kind],
             s->utime, uj_verdict_str(verdict),
             m->implausible_reported == 5 ? " (further ones only counted)" : "");
@@ -399,7 +416,7 @@ static void take(smooth_merge_t *m, int li, const smooth_sample_t *s)
                         (s->utime == m->last_out && s->kind < m->last_out_kind))) {
         m->late[s->kind]++;
         if (!m->quiet_errors && m->late[s->kind] <= 3)
-            fprintf(stderr, "%s: byte %" PRIu64 ": %s sample at utime %" PRId64
+            merge_say(m, "%s: byte %" PRIu64 ": %s sample at utime %" PRId64
                     " arrived more than the reorder window (%.1f s) late; dropped%s\n",
                     m->path[li], s->offset, smooth_kind_channel[s->kind], s->utime,
                     (double)m->window_us * 1e-6,

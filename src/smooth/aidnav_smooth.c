@@ -41,6 +41,7 @@
 #include "smooth_encode.h"
 #include "aidnav_store_file.h"
 #include "navd_records.h"
+#include "smooth_pipe.h"
 
 #define DEG (M_PI / 180.0)
 
@@ -96,6 +97,9 @@ static const char *usage_text =
 "                        by the step, so the vehicle's track stays continuous\n"
 "  --summary-json F      the summary as JSON (counts, gaps, recoveries, fix\n"
 "                        steps, segments, faults, exit status)\n"
+"  --threads N           1: everything in one thread; 2 (default): the input\n"
+"                        (read, decode, merge) in a thread of its own, feeding\n"
+"                        the filter; the same outputs and messages either way\n"
 "  --quiet               no progress and no summary on stderr (a run with\n"
 "                        faults still prints its one-line verdict)\n"
 "  -h, --help            this text\n"
@@ -180,7 +184,7 @@ typedef struct {
     uint64_t nrec;
     char err[1400];
     /* the run (set by main) */
-    int quiet, keep, nlogs;
+    int quiet, keep, nlogs, threads;
     const char *const *logs;
     const int64_t *offset_us;
     int outputs_open;
@@ -215,6 +219,10 @@ typedef struct {
     const char *summary_json;
     char summary_tmp[1100];
 } run_t;
+
+/* The input stage, in a reader thread of its own unless --threads 1
+ * (smooth_pipe.h). */
+static smooth_feed_t F;
 
 static double now_s(void)
 {
@@ -529,6 +537,7 @@ static void cleanup_temp(run_t *r, int keep)
 
 static int fail(run_t *r, smooth_merge_t *m, int keep, const char *msg)
 {
+    smooth_feed_stop(&F);          /* the merge is ours again */
     fprintf(stderr, "aidnav-smooth: %s\n", msg);
     if (r->log) {
         lcm_eventlog_destroy(r->log);
@@ -1024,7 +1033,7 @@ static int forward(run_t *r, smooth_merge_t *m, smooth_sample_t *carry, int *hav
             s = *carry;
             *have_carry = 0;
         } else {
-            if ((rr = smooth_merge_next(m, &s)) != 1) break;
+            if ((rr = smooth_feed_next(&F, &s)) != 1) break;
             r->samples++;
         }
         aidnav_fix_result_t res;
@@ -1097,7 +1106,7 @@ static int forward(run_t *r, smooth_merge_t *m, smooth_sample_t *carry, int *hav
             if (t - t_last_prog > 0.25) {
                 t_last_prog = t;
                 fprintf(stderr, "\raidnav-smooth: input %5.1f %%, %" PRIu64 " epochs, %.0f k epochs/s   ",
-                        100.0 * smooth_merge_progress(m), steps,
+                        100.0 * smooth_feed_progress(&F), steps,
                         (double)steps / (t - t0) * 1e-3);
             }
         }
@@ -1218,20 +1227,27 @@ static int run_pass(run_t *r, smooth_merge_t *m, int detect_only)
     if (smooth_merge_open(m, r->nlogs, r->logs, r->offset_us, r->cfg.reorder_window) != 0)
         return fail(r, m, 0, m->err);
     if (detect_only) m->quiet_errors = 1;
+    {
+        char msg[200];
+        if (smooth_feed_start(&F, m, r->threads, msg, sizeof msg) != 0) return fail(r, m, 0, msg);
+    }
     do {
         if (segment_open(r, m) != 0) return 1;
         uint64_t samples_before = r->samples;
         if ((rr = forward(r, m, &carry, &have_carry, &t_prev_sample)) < 0) return 1;
-        if (r->nseg == 0 && (!r->nav.initialised || m->used[SK_DVL] == 0)) {
+        if (r->nseg == 0 && (!r->nav.initialised || smooth_feed_used(&F, SK_DVL) == 0)) {
             char msg[1400];
             const char *what = NULL;
-            uint64_t read_events = 0;
-            for (int i = 0; i < m->nlogs; i++) read_events += m->log[i]->events;
+            /* (the merge is the reader thread's until the end of the input;
+             * before it, a sample was read, so an event was) */
+            uint64_t read_events = rr == 1;
+            if (rr != 1)
+                for (int i = 0; i < m->nlogs; i++) read_events += m->log[i]->events;
             if (read_events == 0)
                 what = "contains no readable LCM event";
-            else if (m->used[SK_FIX] == 0 && !r->first_fix_seen)
+            else if (smooth_feed_used(&F, SK_FIX) == 0 && !r->first_fix_seen)
                 what = "has no POSITION_FIX message (aidnav.position_fix_t): the navigator starts at the first fix";
-            else if (m->used[SK_DVL] == 0)
+            else if (smooth_feed_used(&F, SK_DVL) == 0)
                 what = "has no DVL message (aidnav.dvl_t): nothing to dead-reckon with";
             else if (rr == 0)
                 what = "never initialised the navigator: no POSITION_FIX after both a HEADING and an ATTITUDE message";
@@ -1550,11 +1566,11 @@ int main(int argc, char **argv)
     run_t *r = &R;
     const char *config = NULL, *origin = NULL;
     const char *offs[SMOOTH_MAX_LOGS * 2];
-    int noffs = 0, print_config = 0, keep = 0, quiet = 0, fix_step = -1;
+    int noffs = 0, print_config = 0, keep = 0, quiet = 0, fix_step = -1, threads = 2;
     const char *records_dir = NULL;
     double rate = -1.0, window = -1.0;
     enum { O_CONFIG = 256, O_PRINT, O_CSV, O_SBET, O_FNV, O_GEO, O_TOFF, O_ORIGIN, O_RATE,
-           O_KEEP, O_QUIET, O_WINDOW, O_RECORDS, O_FIXSTEP, O_SUMMARY };
+           O_KEEP, O_QUIET, O_WINDOW, O_RECORDS, O_FIXSTEP, O_SUMMARY, O_THREADS };
     static const struct option opts[] = {
         {"output", required_argument, 0, 'o'}, {"config", required_argument, 0, O_CONFIG},
         {"print-config", no_argument, 0, O_PRINT}, {"csv", required_argument, 0, O_CSV},
@@ -1565,6 +1581,7 @@ int main(int argc, char **argv)
         {"keep-storage", no_argument, 0, O_KEEP}, {"quiet", no_argument, 0, O_QUIET},
         {"fix-step", required_argument, 0, O_FIXSTEP},
         {"summary-json", required_argument, 0, O_SUMMARY},
+        {"threads", required_argument, 0, O_THREADS},
         {"help", no_argument, 0, 'h'}, {0, 0, 0, 0}};
     int c;
     char *end;
@@ -1601,6 +1618,11 @@ int main(int argc, char **argv)
             else return die_usage("--fix-step wants report or split");
             break;
         case O_SUMMARY: r->summary_json = optarg; break;
+        case O_THREADS:
+            if (strcmp(optarg, "1") == 0) threads = 1;
+            else if (strcmp(optarg, "2") == 0) threads = 2;
+            else return die_usage("--threads wants 1 or 2");
+            break;
         case O_RECORDS: records_dir = optarg; break;
         case O_QUIET: quiet = 1; break;
         case 'h': fputs(usage_text, stdout); return 0;
@@ -1697,6 +1719,7 @@ int main(int argc, char **argv)
     r->grid_us = r->cfg.rate_hz > 0.0 ? (int64_t)llround(1e6 / r->cfg.rate_hz) : 0;
     r->quiet = quiet;
     r->keep = keep;
+    r->threads = threads;
     r->nlogs = nlogs;
     r->logs = logs;
     r->offset_us = offset_us;

@@ -1,0 +1,88 @@
+/*
+ * smooth_pipe.h — aidnav-smooth's input stage in a thread of its own
+ * (issue 17).
+ *
+ * The feed: a reader thread runs the whole input stage (smooth_merge_next:
+ * read, resynchronise, decode, judge, reorder) and hands the samples to the
+ * filter thread through a bounded ring of SMOOTH_FEED_CHUNKS chunks of
+ * SMOOTH_FEED_CHUNK samples.  The filter thread sees exactly the samples
+ * smooth_merge_next would have returned, in the same order, so every output
+ * is the same bytes.  The merge's per-event messages (corrupt spans,
+ * refused time stamps, late samples, other message types: smooth.h's
+ * say hook) travel in the chunks with the samples and are printed by the
+ * filter thread at the place of the stream where smooth_merge_next would
+ * have printed them: before the sample they came with, after everything the
+ * filter thread printed about the samples before it.  So stderr is the
+ * same text in the same order as with one thread.
+ *
+ * threads == 1: no thread, smooth_feed_next is smooth_merge_next (the
+ * reference; aidnav-smooth --threads 1).
+ *
+ * Memory: the ring (about 1 MB) inside smooth_feed_t, allocate it
+ * statically; nothing grows with the input.  The merge object belongs to
+ * the reader thread from smooth_feed_start until smooth_feed_next has
+ * returned 0 or -1 (the thread is joined then) or smooth_feed_stop: the
+ * caller must not look at it in between (smooth_feed_used and
+ * smooth_feed_progress give what the filter thread needs meanwhile).
+ */
+#ifndef AIDNAV_SMOOTH_PIPE_H
+#define AIDNAV_SMOOTH_PIPE_H
+
+#include <pthread.h>
+#include <stdint.h>
+
+#include "smooth.h"
+
+#define SMOOTH_FEED_CHUNK 1024u        /* samples per chunk */
+#define SMOOTH_FEED_CHUNKS 8u          /* chunks in the ring */
+#define SMOOTH_FEED_MSGS 64u           /* messages per chunk (more: the next chunk) */
+#define SMOOTH_FEED_TEXT 16384u        /* bytes of message text per chunk */
+
+typedef struct {
+    uint32_t n;                        /* samples in s[] */
+    int rr;                            /* after them: 1 more chunks; 0 end; -1 error (merge err) */
+    double progress;                   /* smooth_merge_progress when published */
+    uint32_t nmsg, textlen;
+    struct {
+        uint32_t at;                   /* printed before sample `at` (n: after the last) */
+        uint32_t off;                  /* NUL-terminated text at text + off */
+    } msg[SMOOTH_FEED_MSGS];
+    char text[SMOOTH_FEED_TEXT];
+    smooth_sample_t s[SMOOTH_FEED_CHUNK];
+} smooth_feed_chunk_t;
+
+typedef struct {
+    smooth_merge_t *m;
+    int threaded, running, ended, end_rr;
+    uint64_t used[SK_N];               /* samples handed out per kind (= m->used meanwhile) */
+    double progress;
+    /* the ring: chunks [head, head + count) are filled, the others free */
+    pthread_t thread;
+    pthread_mutex_t mu;
+    pthread_cond_t filled, freed;
+    uint32_t head, count;
+    int stop;
+    /* producer side (the reader thread) */
+    smooth_feed_chunk_t *pc;           /* the chunk being filled (NULL: stopped) */
+    uint32_t ptail;
+    /* consumer side (the filter thread) */
+    smooth_feed_chunk_t *cc;           /* the chunk being read (NULL: take the next) */
+    uint32_t ci, cm;
+    smooth_feed_chunk_t ring[SMOOTH_FEED_CHUNKS];
+} smooth_feed_t;
+
+/* Start handing out m's samples (m opened, its options set): threads 1 or 2.
+ * 0, or -1 (the thread could not start; err set). */
+int smooth_feed_start(smooth_feed_t *f, smooth_merge_t *m, int threads, char *err, size_t errlen);
+/* As smooth_merge_next: the next sample 1; none left 0; read error -1
+ * (m->err; m is the caller's again after 0 or -1). */
+int smooth_feed_next(smooth_feed_t *f, smooth_sample_t *s);
+/* Samples of kind k handed out so far (m->used[k] of one thread). */
+uint64_t smooth_feed_used(const smooth_feed_t *f, int k);
+/* Share of the input consumed, 0..1 (as of the chunk being read). */
+double smooth_feed_progress(const smooth_feed_t *f);
+/* Stop the reader thread, if it runs (after a failure); m is the caller's
+ * again.  Safe to call at any time, and more than once. */
+void smooth_feed_stop(smooth_feed_t *f);
+
+#endif /* AIDNAV_SMOOTH_PIPE_H */

@@ -1,0 +1,125 @@
+"""aidnav-smooth's reader thread (issue 17, src/smooth/smooth_pipe.h): with
+--threads 2 (the default) and --threads 1 the outputs are the same bytes and
+stderr is the same text in the same order, whatever the input's faults, the
+merge's messages interleaved with the navigator's."""
+import random
+
+import pytest
+
+from aidnav import attitude_t, heading_t, position_fix_t
+
+from smooth_util import encode_event, events, run, sim, write_log, SMOOTH
+
+
+@pytest.fixture(scope="module")
+def mission(tmp_path_factory):
+    d = tmp_path_factory.mktemp("threads")
+    sim(d / "m.lcmlog", duration=300, seed=4)
+    return d / "m.lcmlog"
+
+
+def run_both(tmp_path, logs, *extra):
+    """Both thread counts on the same input: (returncode, stderr, {name: bytes})."""
+    out = []
+    for n in (1, 2):
+        d = tmp_path / f"t{n}"
+        d.mkdir(exist_ok=True)
+        p = run([SMOOTH, *logs, "-o", d / "o.lcmlog", "--csv", d / "o.csv", "--sbet", d / "o.sbet",
+                 "--summary-json", d / "s.json", "--threads", n, *extra])
+        # the timing line differs between any two runs; the output paths by design
+        err = [ln.replace(str(d), "D") for ln in p.stderr.splitlines() if " s (" not in ln]
+        files = {f.name: f.read_bytes().replace(str(d).encode(), b"D")
+                 for f in sorted(d.iterdir())}
+        out.append((p.returncode, err, files))
+    return out
+
+
+def damaged(mission):
+    """The mission with every kind of fault the reader, the merge and the
+    navigator report, interleaved, and more messages close together than one
+    chunk of the ring carries (SMOOTH_FEED_MSGS = 64)."""
+    rng = random.Random(7)
+    evs = events(mission)
+    blob = []
+    atts = [i for i, e in enumerate(evs) if e[0] == "ATTITUDE"]
+    fixes = [i for i, e in enumerate(evs) if e[0] == "POSITION_FIX"]
+    bad_roll = set(atts[2000:2050:10])           # refused by the navigator (roll out of range)
+    ahead = {atts[3000]}                          # 30 days ahead: an implausible stamp
+    wrong = {atts[4000], atts[4500]}              # another message type on ATTITUDE
+    late = {fixes[40]}                            # 60 s late: dropped by the merge
+    garbage_after = set(range(100, 300))          # 200 garbage spans in the first chunk
+    # a garbage span after every event around the refused ones: the reader's
+    # messages (printed a reorder window ahead of the samples) at every place
+    # of the stream the navigator's come at
+    garbage_after |= set(range(atts[1000], atts[4000]))
+    for i, (ch, ts, data) in enumerate(evs):
+        if i in bad_roll or i in ahead:
+            a = attitude_t.decode(data)
+            if i in bad_roll:
+                a.roll_rad = 3.5
+            else:
+                a.utime += 30 * 86400 * 10**6
+            data = a.encode()
+        elif i in wrong:
+            h = heading_t()
+            h.utime = attitude_t.decode(data).utime
+            data = h.encode()
+        elif i in late:
+            f = position_fix_t.decode(data)
+            f.utime -= 60 * 10**6
+            data = f.encode()
+        blob.append(encode_event(ch, data, eventnum=i, ts=ts))
+        if i in garbage_after:
+            blob.append(bytes(rng.randrange(256) for _ in range(rng.randrange(1, 40))))
+    return b"".join(blob)
+
+
+def test_faulty_log_gives_the_same_bytes_and_messages_with_one_or_two_threads(mission, tmp_path):
+    (tmp_path / "d.lcmlog").write_bytes(damaged(mission))
+    (r1, e1, f1), (r2, e2, f2) = run_both(tmp_path, [tmp_path / "d.lcmlog"])
+    assert r1 == 3, "\n".join(e1)
+    # every kind of message is there, and interleaved as the one-thread run has them
+    text = "\n".join(e1)
+    for what in ("skipped", "refused by the navigator", "implausible time stamp",
+                 "another message type", "reorder window"):
+        assert what in text, what
+    assert sum("skipped" in ln for ln in e1) > 64
+    assert e2 == e1
+    assert f2 == f1
+    assert set(f1) >= {"o.lcmlog", "o.csv", "o.sbet", "s.json"}
+
+
+def test_two_segments_and_fix_step_split_give_the_same_bytes(mission, tmp_path):
+    # a 2-hour logging gap (longer than max_gap): two segments, the reader
+    # running ahead while the first is smoothed; --fix-step split: two passes
+    evs = events(mission)
+    cut = len(evs) // 2
+    gap = 2 * 3600 * 10**6
+    moved = []
+    for ch, ts, data in evs[cut:]:
+        cls = {"ATTITUDE": attitude_t, "HEADING": heading_t, "POSITION_FIX": position_fix_t}.get(ch)
+        if cls is None:
+            from aidnav import depth_t, dvl_t
+            cls = {"DEPTH": depth_t, "DVL": dvl_t}.get(ch)
+        if cls is not None:
+            m = cls.decode(data)
+            m.utime += gap
+            data = m.encode()
+        moved.append((ch, ts + gap, data))
+    write_log(tmp_path / "g.lcmlog", evs[:cut] + moved)
+    (r1, e1, f1), (r2, e2, f2) = run_both(tmp_path, [tmp_path / "g.lcmlog"], "--fix-step", "split")
+    assert r1 == 3 and "2 segments" in "\n".join(e1), "\n".join(e1)
+    assert (r2, e2, f2) == (r1, e1, f1)
+
+
+def test_read_error_and_bad_threads_value(mission, tmp_path):
+    p = run([SMOOTH, mission, "-o", tmp_path / "o.lcmlog", "--threads", "3"])
+    assert p.returncode == 2 and "--threads wants 1 or 2" in p.stderr
+    # no input sample at all: the same one-line error either way
+    (tmp_path / "junk.lcmlog").write_bytes(b"\x00" * 5000)
+    errs = []
+    for n in (1, 2):
+        p = run([SMOOTH, tmp_path / "junk.lcmlog", "-o", tmp_path / f"o{n}.lcmlog", "--threads", n])
+        assert p.returncode == 1 and not (tmp_path / f"o{n}.lcmlog").exists()
+        errs.append(p.stderr)
+    assert errs[0] == errs[1] and "contains no readable LCM event" in errs[0]
