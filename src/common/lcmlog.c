@@ -72,6 +72,23 @@ static uint32_t ensure(lcmlog_t *lg, uint32_t n)
     return lg->end - lg->pos;
 }
 
+/* Are the c >= 1 bytes at q all printable (0x20..0x7e)?  Eight at a time
+ * (exact: no byte carries into another in either test, as 0x20 <= 0x80 and
+ * 0x7e < 0x80); the byte loop after a 0 finds the first bad byte. */
+static int channel_printable(const uint8_t *q, uint32_t c)
+{
+    const uint64_t ones = 0x0101010101010101u, high = 0x8080808080808080u;
+    uint64_t bad = 0, x;
+    uint32_t i = 0;
+    for (; i + 8 <= c; i += 8) {
+        memcpy(&x, q + i, 8);
+        /* a byte below 0x20 | a byte above 0x7e */
+        bad |= ((x - ones * 0x20) & ~x & high) | (((x + ones * (0x7f - 0x7e)) | x) & high);
+    }
+    for (; i < c; i++) bad |= (uint64_t)(q[i] < 0x20 || q[i] > 0x7e);
+    return bad == 0;
+}
+
 /* Is there a plausible header at p (avail bytes)?  NULL if so (cl, dl set),
  * else the reason, written to why; why == NULL: the reason is not wanted
  * (a static placeholder is returned, nothing is formatted: the hot paths
@@ -100,11 +117,12 @@ static const char *check_header_t(const uint8_t *p, uint32_t avail, uint32_t *cl
         return BAD_REASON("event truncated in its channel name (%u of %u bytes)",
                           avail - LCMLOG_HEADER, c);
     }
-    for (uint32_t i = 0; i < c; i++) {
-        uint8_t ch = p[LCMLOG_HEADER + i];
-        if (ch < 0x20 || ch > 0x7e)
-            return BAD_REASON("non-printable byte 0x%02x in the channel name", ch);
-    }
+    if (!channel_printable(p + LCMLOG_HEADER, c))
+        for (uint32_t i = 0; i < c; i++) {
+            uint8_t ch = p[LCMLOG_HEADER + i];
+            if (ch < 0x20 || ch > 0x7e)
+                return BAD_REASON("non-printable byte 0x%02x in the channel name", ch);
+        }
     *cl = c;
     *dl = d;
     return NULL;

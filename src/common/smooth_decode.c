@@ -6,6 +6,7 @@
  */
 #include "smooth_decode.h"
 
+#include <stdatomic.h>
 #include <string.h>
 
 #include "aidnav_attitude_t.h"
@@ -81,16 +82,22 @@ static uint64_t be64u(const uint8_t *p)
 int smooth_decode(int k, const void *data, int len, smooth_raw_t *o)
 {
     static _Atomic int layout;         /* 0 not checked yet, 1 ok, -1 not lcm-gen's */
+    static _Atomic int64_t hash[SK_N]; /* smooth_kind_hash, set before layout (one call each) */
     const uint8_t *p = data;
-    int i;
-    if (layout == 0) layout = smooth_decode_layout_ok() ? 1 : -1;
-    if (layout < 0) return smooth_decode_lcmgen(k, data, len, o);
+    int i, lay = atomic_load_explicit(&layout, memory_order_acquire);
+    if (lay == 0) {
+        for (i = 0; i < SK_N; i++) atomic_store_explicit(&hash[i], smooth_kind_hash(i), memory_order_relaxed);
+        lay = smooth_decode_layout_ok() ? 1 : -1;
+        atomic_store_explicit(&layout, lay, memory_order_release);
+    }
+    if (lay < 0) return smooth_decode_lcmgen(k, data, len, o);
     o->flag = 0;
     for (i = 0; i < 6; i++) o->v[i] = 0.0;
     if (k < 0 || k >= SK_N) return -1;
     const int size = layout_size(k);
     /* as lcm-gen's *_decode: too short or another fingerprint: -1 */
-    if (len < size || (int64_t)be64u(p) != smooth_kind_hash(k)) return -1;
+    if (len < size || (int64_t)be64u(p) != atomic_load_explicit(&hash[k], memory_order_relaxed))
+        return -1;
     o->utime = (int64_t)be64u(p + 8);
     for (i = 0; i < n_double[k]; i++) {
         uint64_t u = be64u(p + 16 + 8 * i);

@@ -52,9 +52,6 @@
 #define CH_HDG "HEADING"
 #define CH_FIX "POSITION_FIX"
 const char *const smooth_kind_channel[SK_N] = {CH_ATT, CH_DEP, CH_DVL, CH_HDG, CH_FIX};
-static const uint32_t kind_channel_len[SK_N] = {sizeof CH_ATT - 1, sizeof CH_DEP - 1,
-                                                sizeof CH_DVL - 1, sizeof CH_HDG - 1,
-                                                sizeof CH_FIX - 1};
 static const char *const output_channels[] = {"NAV_TRUTH", "NAV_DEADRECKON", "NAV_FILTERED",
                                               "NAV_SMOOTHED"};
 
@@ -255,13 +252,27 @@ static void count_channel(smooth_merge_t *m, const char *name, uint32_t len, int
     }
 }
 
+/* The input kind of a channel name (len bytes), SK_N for none.  The names'
+ * lengths differ (a duplicate case would not compile): one fixed-size
+ * compare. */
+static int kind_of_channel(const char *ch, uint32_t len)
+{
+    switch (len) {
+#define KIND(name, kind) case sizeof name - 1: return memcmp(ch, name, sizeof name - 1) == 0 ? kind : SK_N
+    KIND(CH_ATT, SK_ATTITUDE);
+    KIND(CH_DEP, SK_DEPTH);
+    KIND(CH_DVL, SK_DVL);
+    KIND(CH_HDG, SK_HEADING);
+    KIND(CH_FIX, SK_FIX);
+#undef KIND
+    default: return SK_N;
+    }
+}
+
 /* Decode one event into *s: 1 sample, 0 nothing (ignored, refused, counted). */
 static int decode_event(smooth_merge_t *m, int li, const lcmlog_event_t *ev, smooth_sample_t *s)
 {
-    int k;
-    for (k = 0; k < SK_N; k++)
-        if (ev->channel_len == kind_channel_len[k] &&
-            memcmp(ev->channel, smooth_kind_channel[k], kind_channel_len[k]) == 0) break;
+    const int k = kind_of_channel(ev->channel, ev->channel_len);
     if (k == SK_N) {
         size_t j;
         for (j = 0; j < sizeof output_channels / sizeof output_channels[0]; j++)

@@ -94,6 +94,40 @@ static int read_all(const buf_t *b, bads_t *bads, uint64_t *offs, int max)
     return n;
 }
 
+/* The channel check takes eight bytes at a time (issue 17): every byte value
+ * at every place of names of 1..19 bytes is judged as the byte loop judges
+ * it, with the byte loop's reason. */
+static void channel_bytes_should_be_judged_one_by_one(void **st)
+{
+    (void)st;
+    for (int len = 1; len <= 19; len++)
+        for (int v = 0; v < 256; v++) {
+            buf_t b = {0};
+            const int printable = v >= 0x20 && v <= 0x7e;
+            for (int j = 0; j < len; j++) {
+                char ch[24];
+                memset(ch, 'A', (size_t)len);
+                ch[len] = 0;
+                event(&b, 2 * j, "G", "x", 1);
+                /* (event() takes strlen: a NUL in the name is written by hand) */
+                size_t off = event(&b, 2 * j + 1, ch, "y", 1);
+                b.b[off + LCMLOG_HEADER + (size_t)j] = (uint8_t)v;
+            }
+            event(&b, 2 * len, "G", "x", 1);
+            bads_t bads;
+            uint64_t offs[64];
+            const int n = read_all(&b, &bads, offs, 64);
+            assert_int_equal(n, printable ? 2 * len + 1 : len + 1);
+            assert_int_equal(bads.n, printable ? 0 : len);
+            if (!printable) {
+                char want[80];
+                snprintf(want, sizeof want, "non-printable byte 0x%02x in the channel name", v);
+                assert_string_equal(bads.why[0], want);
+            }
+            free(b.b);
+        }
+}
+
 static void good_log_should_return_every_event_with_fields(void **st)
 {
     (void)st;
@@ -522,6 +556,7 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(good_log_should_return_every_event_with_fields),
+        cmocka_unit_test(channel_bytes_should_be_judged_one_by_one),
         cmocka_unit_test(garbage_should_be_one_span_and_keep_neighbours),
         cmocka_unit_test(larger_length_should_not_swallow_following_events),
         cmocka_unit_test(truncated_tail_should_be_reported_with_its_offset),
