@@ -98,8 +98,10 @@ static const char *usage_text =
 "  --summary-json F      the summary as JSON (counts, gaps, recoveries, fix\n"
 "                        steps, segments, faults, exit status)\n"
 "  --threads N           1: everything in one thread; 2 (default): the input\n"
-"                        (read, decode, merge) in a thread of its own, feeding\n"
-"                        the filter; the same outputs and messages either way\n"
+"                        (read, decode, merge) in a thread of its own feeding\n"
+"                        the filter, and the outputs of the backward pass in\n"
+"                        one beside the smoother's; the same bytes and the\n"
+"                        same messages either way\n"
 "  --quiet               no progress and no summary on stderr (a run with\n"
 "                        faults still prints its one-line verdict)\n"
 "  -h, --help            this text\n"
@@ -505,6 +507,21 @@ static int on_smoothed(void *ctx, const aidnav_solution_t *s)
     return 0;
 }
 
+/* The backward pass: aidnav_smooth, with on_smoothed (the epochs, encoding
+ * and writing of every output) in an output thread of its own unless
+ * --threads 1 (smooth_pipe.h).  Its status; AIDNAV_E_CALLBACK with r->err
+ * when an output failed. */
+static smooth_out_t O;
+
+static aidnav_status_t smooth_deliver(run_t *r)
+{
+    if (smooth_out_start(&O, r->threads, on_smoothed, r, r->err, sizeof r->err) != 0)
+        return AIDNAV_E_CALLBACK;
+    const aidnav_status_t st = aidnav_smooth(&r->nav, smooth_out_put, &O);
+    if (smooth_out_finish(&O) != 0) return AIDNAV_E_CALLBACK;
+    return st;
+}
+
 static void snapshot(const aidnav_t *nav, const double rate[3], side_rec_t *sd)
 {
     memset(sd, 0, sizeof *sd);
@@ -841,7 +858,7 @@ static int smooth_records(run_t *r, const char *dir, int quiet)
     r->grid_us = r->cfg.rate_hz > 0.0 ? (int64_t)llround(1e6 / r->cfg.rate_hz) : 0;
     r->t_start = now_s();
     double t1 = now_s();
-    aidnav_status_t smst = aidnav_smooth(&r->nav, on_smoothed, r);
+    aidnav_status_t smst = smooth_deliver(r);
     if (smst == AIDNAV_E_CALLBACK) return fail(r, NULL, 0, r->err);
     if (smst != AIDNAV_OK) {
         snprintf(msg, sizeof msg, "smoothing the records of %s failed (%s: %s)", dir,
@@ -1182,7 +1199,7 @@ static int segment_close(run_t *r, smooth_merge_t *m, int detect_only, int64_t g
     r->recov_cursor = 0;
     double t1 = now_s();
     r->t_start = t1;
-    st = aidnav_smooth(&r->nav, on_smoothed, r);
+    st = smooth_deliver(r);
     if (st != AIDNAV_OK) {
         if (st == AIDNAV_E_CALLBACK) snprintf(msg, sizeof msg, "%s", r->err);
         else snprintf(msg, sizeof msg, "smoothing: %s (%s)", aidnav_status_str(st),
@@ -1638,6 +1655,7 @@ int main(int argc, char **argv)
         }
         }
     }
+    r->threads = threads;
     smooth_config_default(&r->cfg);
     if (config) {
         char err[700];

@@ -186,3 +186,109 @@ void smooth_feed_stop(smooth_feed_t *f)
     f->ended = 1;
     f->end_rr = -1;
 }
+
+/* ---- the outputs of the backward pass ------------------------------------ */
+
+static void *out_main(void *arg)
+{
+    smooth_out_t *o = arg;
+    for (;;) {
+        pthread_mutex_lock(&o->mu);
+        while (o->count == 0) pthread_cond_wait(&o->filled, &o->mu);
+        smooth_out_chunk_t *c = &o->ring[o->head];
+        pthread_mutex_unlock(&o->mu);
+        for (uint32_t i = 0; i < c->n && !o->result; i++) o->result = o->fn(o->ctx, &c->s[i]);
+        const int end = c->end;
+        pthread_mutex_lock(&o->mu);
+        if (o->result) o->failed = 1;
+        o->head = (o->head + 1) % SMOOTH_OUT_CHUNKS;
+        o->count--;
+        pthread_cond_signal(&o->freed);
+        pthread_mutex_unlock(&o->mu);
+        if (end) return NULL;
+    }
+}
+
+static smooth_out_chunk_t *out_acquire(smooth_out_t *o)
+{
+    pthread_mutex_lock(&o->mu);
+    while (o->count == SMOOTH_OUT_CHUNKS) pthread_cond_wait(&o->freed, &o->mu);
+    smooth_out_chunk_t *c = &o->ring[o->ptail];
+    pthread_mutex_unlock(&o->mu);
+    c->n = 0;
+    c->end = 0;
+    return c;
+}
+
+/* Hand the chunk being filled to the output thread; 1 when fn has failed. */
+static int out_publish(smooth_out_t *o, int end)
+{
+    o->pc->end = end;
+    pthread_mutex_lock(&o->mu);
+    o->ptail = (o->ptail + 1) % SMOOTH_OUT_CHUNKS;
+    o->count++;
+    const int failed = o->failed;
+    pthread_cond_signal(&o->filled);
+    pthread_mutex_unlock(&o->mu);
+    o->pc = NULL;
+    return failed;
+}
+
+int smooth_out_start(smooth_out_t *o, int threads, smooth_out_fn fn, void *ctx, char *err,
+                     size_t errlen)
+{
+    o->fn = fn;
+    o->ctx = ctx;
+    o->threaded = threads > 1;
+    o->running = 0;
+    o->result = 0;
+    o->failed = 0;
+    o->head = o->count = o->ptail = 0;
+    o->pc = NULL;
+    if (!o->threaded) return 0;
+    pthread_mutex_init(&o->mu, NULL);
+    pthread_cond_init(&o->filled, NULL);
+    pthread_cond_init(&o->freed, NULL);
+    sigset_t all, old;
+    sigfillset(&all);
+    pthread_sigmask(SIG_SETMASK, &all, &old);
+    const int rc = pthread_create(&o->thread, NULL, out_main, o);
+    pthread_sigmask(SIG_SETMASK, &old, NULL);
+    if (rc != 0) {
+        snprintf(err, errlen, "cannot start the output thread: %s", strerror(rc));
+        pthread_mutex_destroy(&o->mu);
+        pthread_cond_destroy(&o->filled);
+        pthread_cond_destroy(&o->freed);
+        return -1;
+    }
+    o->running = 1;
+    o->pc = out_acquire(o);
+    return 0;
+}
+
+int smooth_out_put(void *ctx, const aidnav_solution_t *s)
+{
+    smooth_out_t *o = ctx;
+    if (!o->threaded) return o->result = o->fn(o->ctx, s);
+    o->pc->s[o->pc->n++] = *s;
+    if (o->pc->n < SMOOTH_OUT_CHUNK) return 0;
+    if (out_publish(o, 0)) {
+        o->pc = out_acquire(o);        /* (emptied: finish sends it as the end) */
+        return 1;
+    }
+    o->pc = out_acquire(o);
+    return 0;
+}
+
+int smooth_out_finish(smooth_out_t *o)
+{
+    if (!o->threaded) return o->result;
+    if (!o->running) return -1;
+    out_publish(o, 1);
+    pthread_join(o->thread, NULL);
+    o->running = 0;
+    pthread_mutex_destroy(&o->mu);
+    pthread_cond_destroy(&o->filled);
+    pthread_cond_destroy(&o->freed);
+    return o->result;
+}

@@ -85,4 +85,49 @@ double smooth_feed_progress(const smooth_feed_t *f);
  * again.  Safe to call at any time, and more than once. */
 void smooth_feed_stop(smooth_feed_t *f);
 
+/* ---- the outputs of the backward pass ------------------------------------
+ *
+ * aidnav_smooth (the core, in the calling thread) delivers the smoothed
+ * solutions in time order to smooth_out_put; an output thread takes them
+ * from a bounded ring (SMOOTH_OUT_CHUNKS of SMOOTH_OUT_CHUNK solutions) and
+ * calls fn on each, in the same order: the epochs, encoding and writing of
+ * every output overlap the core's re-reading of its records.  fn's first
+ * nonzero return stops the calls (as aidnav_smooth stops at its callback's):
+ * smooth_out_put then returns nonzero, aidnav_smooth AIDNAV_E_CALLBACK, and
+ * smooth_out_finish says so, whatever the core did meanwhile.
+ * threads == 1: smooth_out_put is fn. */
+#define SMOOTH_OUT_CHUNK 256u
+#define SMOOTH_OUT_CHUNKS 8u
+
+typedef int (*smooth_out_fn)(void *ctx, const aidnav_solution_t *s);
+
+typedef struct {
+    uint32_t n;
+    int end;                           /* the last chunk */
+    aidnav_solution_t s[SMOOTH_OUT_CHUNK];
+} smooth_out_chunk_t;
+
+typedef struct {
+    smooth_out_fn fn;
+    void *ctx;
+    int threaded, running;
+    int result;                        /* fn's first nonzero return (output thread) */
+    volatile int failed;               /* (read under mu) */
+    pthread_t thread;
+    pthread_mutex_t mu;
+    pthread_cond_t filled, freed;
+    uint32_t head, count, ptail;
+    smooth_out_chunk_t *pc;
+    smooth_out_chunk_t ring[SMOOTH_OUT_CHUNKS];
+} smooth_out_t;
+
+/* 0, or -1 (the thread could not start; err set). */
+int smooth_out_start(smooth_out_t *o, int threads, smooth_out_fn fn, void *ctx, char *err,
+                     size_t errlen);
+/* The aidnav_solution_fn to give aidnav_smooth, with ctx = o. */
+int smooth_out_put(void *o, const aidnav_solution_t *s);
+/* After aidnav_smooth: every solution through fn, the thread joined; fn's
+ * first nonzero return, or 0. */
+int smooth_out_finish(smooth_out_t *o);
+
 #endif /* AIDNAV_SMOOTH_PIPE_H */

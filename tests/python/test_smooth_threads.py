@@ -123,3 +123,27 @@ def test_read_error_and_bad_threads_value(mission, tmp_path):
         assert p.returncode == 1 and not (tmp_path / f"o{n}.lcmlog").exists()
         errs.append(p.stderr)
     assert errs[0] == errs[1] and "contains no readable LCM event" in errs[0]
+
+
+def test_write_error_in_the_backward_pass_fails_alike_and_leaves_nothing(mission, tmp_path):
+    # a file-size limit the storage and side files stay under but the output
+    # log does not: the output thread's write fails half-way through the
+    # backward pass (SIGXFSZ ignored: write returns EFBIG)
+    import resource
+    import signal
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (1_200_000, 1_200_000))
+
+    got = []
+    for n in (1, 2):
+        d = tmp_path / f"w{n}"
+        d.mkdir()
+        p = run([SMOOTH, mission, "-o", d / "o.lcmlog", "--csv", d / "o.csv", "--threads", n],
+                preexec_fn=limit)
+        assert p.returncode == 1, p.stderr
+        assert list(d.iterdir()) == []
+        got.append(p.stderr.replace(str(d), "D"))
+    assert got[0] == got[1]
+    assert "o.lcmlog.partial: write error" in got[0], got[0]
