@@ -308,6 +308,18 @@ static int out_flush(run_t *r)
 
 static void put_be(uint8_t *p, uint64_t v, int n)
 {
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    if (n == 8) {
+        v = __builtin_bswap64(v);
+        memcpy(p, &v, 8);
+        return;
+    }
+    if (n == 4) {
+        uint32_t w = __builtin_bswap32((uint32_t)v);
+        memcpy(p, &w, 4);
+        return;
+    }
+#endif
     for (int i = n - 1; i >= 0; i--, v >>= 8) p[i] = (uint8_t)v;
 }
 
