@@ -47,6 +47,12 @@ $(BUILD)/tests/aidnav-lcmdump: tests/c/lcmdump.c $(SMOOTH_DIR)/lcmlog.o $(SMOOTH
 	@mkdir -p $(@D)
 	$(CC) $(SMOOTH_CFLAGS) $^ -o $@
 
+# The same without the reader's fast path (lcmlog.c, LCMLOG_NO_FAST_PATH): the
+# reference the tests compare the fast path with (issue 17).
+$(BUILD)/tests/aidnav-lcmdump-ref: tests/c/lcmdump.c src/common/lcmlog.c src/common/lcmlog.h $(SMOOTH_DIR)/smooth_decode.o $(SMOOTH_LCMGEN_OBJS)
+	@mkdir -p $(@D)
+	$(CC) $(SMOOTH_CFLAGS) -DLCMLOG_NO_FAST_PATH tests/c/lcmdump.c src/common/lcmlog.c $(SMOOTH_DIR)/smooth_decode.o $(SMOOTH_LCMGEN_OBJS) -o $@
+
 # C unit test of the reader (cmocka), with the sanitizers.
 $(BUILD)/tests/test_lcmlog: tests/c/test_lcmlog.c src/common/lcmlog.c src/common/lcmlog.h
 	@mkdir -p $(@D)
@@ -67,10 +73,11 @@ test-utime-judge: $(BUILD)/tests/test_utime_judge
 
 # The Python suite uses aidnav-sim for the fixture check and the bench mission;
 # every other input is written by the tests themselves.
-test-smooth: $(BUILD)/bin/aidnav-smooth $(BUILD)/tests/aidnav-lcmdump $(BUILD)/bin/aidnav-sim $(LCMGEN_STAMP)
+test-smooth: $(BUILD)/bin/aidnav-smooth $(BUILD)/tests/aidnav-lcmdump $(BUILD)/tests/aidnav-lcmdump-ref $(BUILD)/bin/aidnav-sim $(LCMGEN_STAMP)
 	@mkdir -p $(RESULTS)
 	PYTHONPATH="$(PYTHONPATH_TOOLS):$(CURDIR)/tests/python" \
 	AIDNAV_BIN="$(CURDIR)/$(BUILD)/bin" AIDNAV_LCMDUMP="$(CURDIR)/$(BUILD)/tests/aidnav-lcmdump" \
+	AIDNAV_LCMDUMP_REF="$(CURDIR)/$(BUILD)/tests/aidnav-lcmdump-ref" \
 	AIDNAV_LCM_BIN="$$($(PY) -c 'import lcm; print(lcm.LCM_BIN_DIR)' 2>/dev/null)" \
 	$(PY) -m pytest -q tests/python/test_smooth.py tests/python/test_smooth_verdict.py tests/python/test_smooth_harden.py \
 	    tests/python/test_exports.py tests/python/test_smooth_threads.py \

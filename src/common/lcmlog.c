@@ -309,6 +309,54 @@ int lcmlog_next(lcmlog_t *lg, lcmlog_event_t *ev)
     char why[LCMLOG_REASON_MAX];
     for (;;) {
         if (lg->io_error) return -1;
+        /* The common case first, decided exactly as the general path below
+         * decides it (issue 17): the header at pos already found whole and
+         * plausible (checked_at), no bad span open, the event and the header
+         * region after it in the buffer, within the file, not large; then
+         * the header after it plausible and no chained event inside the
+         * data: accepted.  Anything else (nothing changed but checked_at,
+         * a cache of facts): the general path. */
+#ifndef LCMLOG_NO_FAST_PATH     /* (the reference build of the tests) */
+        if (lg->checked_at == lg->base + lg->pos + 1u && !lg->in_bad) {
+            const uint32_t cl = lg->checked_cl, dl = lg->checked_dl;
+            const uint64_t off = lg->base + lg->pos, total = (uint64_t)LCMLOG_HEADER + cl + dl;
+            const uint32_t avail = lg->end - lg->pos;
+            const uint8_t *p = lg->buf + lg->pos;
+            uint32_t c2, d2;
+            int trunc, r = 1;
+            uint64_t at;
+            if (dl <= LCMLOG_LOAD_MAX && avail >= total + LCMLOG_HEADER + LCMLOG_CHANNEL_MAX &&
+                (lg->size == UINT64_MAX || off + total <= lg->size) &&
+                !check_header_t(p + total, LCMLOG_HEADER + LCMLOG_CHANNEL_MAX, &c2, &d2, NULL, 0,
+                                &trunc)) {
+                lg->checked_at = off + total + 1u;   /* as plausible_at sets it */
+                lg->checked_cl = c2;
+                lg->checked_dl = d2;
+                if (dl > 0)
+                    r = chained_inside(lg, p + LCMLOG_HEADER + cl, avail - LCMLOG_HEADER - cl,
+                                       off + LCMLOG_HEADER + cl, off + total, &at) == 0;
+                else
+                    r = 1;
+                if (r) {
+                    ev->eventnum = be64(p + 4);
+                    ev->timestamp = be64(p + 12);
+                    ev->offset = off;
+                    ev->channel_len = cl;
+                    ev->data_len = dl;
+                    memcpy(ev->channel, p + LCMLOG_HEADER, cl);
+                    ev->channel[cl] = 0;
+                    lg->events++;
+                    ev->data = p + LCMLOG_HEADER + cl;
+                    lg->pos += (uint32_t)total;
+                    lg->last_offset = off;
+                    lg->last_large = 0;
+                    lg->have_last = 1;
+                    return 1;
+                }
+                if (lg->io_error) return -1;
+            }
+        }
+#endif
         uint32_t avail = ensure(lg, LCMLOG_HEADER + LCMLOG_CHANNEL_MAX);
         if (lg->io_error) return -1;
         if (avail == 0) {

@@ -1,14 +1,21 @@
-"""aidnav-smooth's reader thread (issue 17, src/smooth/smooth_pipe.h): with
---threads 2 (the default) and --threads 1 the outputs are the same bytes and
-stderr is the same text in the same order, whatever the input's faults, the
-merge's messages interleaved with the navigator's."""
+"""aidnav-smooth's speed work (issue 17) changes no result.  Its threads
+(src/smooth/smooth_pipe.h): with --threads 2 (the default) and --threads 1 the
+outputs are the same bytes and stderr is the same text in the same order,
+whatever the input's faults, the merge's messages interleaved with the
+navigator's, and a failing output.  The reader's fast path (lcmlog.c): the
+same events and bad spans as the reader without it, on damaged logs."""
+import os
+import pathlib
 import random
+import subprocess
 
 import pytest
 
 from aidnav import attitude_t, heading_t, position_fix_t
 
-from smooth_util import encode_event, events, run, sim, write_log, SMOOTH
+from smooth_util import LCMDUMP, encode_event, event_spans, events, run, sim, write_log, SMOOTH
+
+LCMDUMP_REF = pathlib.Path(os.environ.get("AIDNAV_LCMDUMP_REF", str(LCMDUMP) + "-ref"))
 
 
 @pytest.fixture(scope="module")
@@ -147,3 +154,45 @@ def test_write_error_in_the_backward_pass_fails_alike_and_leaves_nothing(mission
         got.append(p.stderr.replace(str(d), "D"))
     assert got[0] == got[1]
     assert "o.lcmlog.partial: write error" in got[0], got[0]
+
+
+def test_reader_fast_path_reads_damaged_logs_as_the_reader_without_it(mission, tmp_path):
+    clean = mission.read_bytes()
+    spans = event_spans(mission)
+    rng = random.Random(17)
+    cases = []
+    for n in (1, 10, 300):                     # random bit flips
+        b = bytearray(clean)
+        for bit in rng.sample(range(len(b) * 8), n):
+            b[bit // 8] ^= 1 << (bit % 8)
+        cases.append(bytes(b))
+    b = bytearray(clean)                        # length fields: larger, smaller, huge
+    for k, dl in ((300, 200), (900, 20), (1500, 0x01000000), (2100, 0)):
+        b[spans[k][0] + 24:spans[k][0] + 28] = dl.to_bytes(4, "big")
+    for k in (2500, 2700):                      # a length that lands on a later event
+        dl = int.from_bytes(b[spans[k][0] + 24:spans[k][0] + 28], "big")
+        dl += spans[k + 1][1] + spans[k + 2][1]
+        b[spans[k][0] + 24:spans[k][0] + 28] = dl.to_bytes(4, "big")
+    cases.append(bytes(b))
+    out = bytearray()                           # garbage and false sync words between events
+    for i, (off, n, _) in enumerate(spans):
+        out += clean[off:off + n]
+        if i % 97 == 5:
+            out += bytes(rng.randrange(256) for _ in range(rng.randrange(1, 60)))
+        if i % 131 == 7:
+            out += b"\xed\xa1\xda\x01" + bytes(rng.randrange(256) for _ in range(30))
+    cases.append(bytes(out))
+    cases.append(clean[:len(clean) // 2 + 13])  # cut inside an event
+    for i, data in enumerate(cases):
+        f = tmp_path / f"c{i}.lcmlog"
+        f.write_bytes(data)
+        fast = subprocess.run([str(LCMDUMP), str(f)], capture_output=True, text=True)
+        ref = subprocess.run([str(LCMDUMP_REF), str(f)], capture_output=True, text=True)
+        assert fast.returncode == ref.returncode == 0, (i, fast.stderr, ref.stderr)
+        assert fast.stdout == ref.stdout, i
+        if i >= 3:                              # the structural damage is seen
+            assert "bad " in ref.stdout, i
+        # and through a pipe (size unknown: no read-ahead, other rules)
+        fast = subprocess.run([str(LCMDUMP), "/dev/stdin"], input=data, capture_output=True)
+        ref = subprocess.run([str(LCMDUMP_REF), "/dev/stdin"], input=data, capture_output=True)
+        assert fast.stdout == ref.stdout, i
