@@ -30,6 +30,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <limits.h>
+#include <sched.h>
 #include <signal.h>
 #include <sys/stat.h>
 #include <time.h>
@@ -97,11 +98,12 @@ static const char *usage_text =
 "                        by the step, so the vehicle's track stays continuous\n"
 "  --summary-json F      the summary as JSON (counts, gaps, recoveries, fix\n"
 "                        steps, segments, faults, exit status)\n"
-"  --threads N           1: everything in one thread; 2 (default): the input\n"
-"                        (read, decode, merge) in a thread of its own feeding\n"
-"                        the filter, and the outputs of the backward pass in\n"
-"                        one beside the smoother's; the same bytes and the\n"
-"                        same messages either way\n"
+"  --threads N           1: everything in one thread; 2: the input (read,\n"
+"                        decode, merge) in a thread of its own feeding the\n"
+"                        filter, and the outputs of the backward pass in one\n"
+"                        beside the smoother's.  The same bytes and the same\n"
+"                        messages either way.  Default: 2 when the process may\n"
+"                        run on two CPUs or more, else 1\n"
 "  --quiet               no progress and no summary on stderr (a run with\n"
 "                        faults still prints its one-line verdict)\n"
 "  -h, --help            this text\n"
@@ -1595,7 +1597,7 @@ int main(int argc, char **argv)
     run_t *r = &R;
     const char *config = NULL, *origin = NULL;
     const char *offs[SMOOTH_MAX_LOGS * 2];
-    int noffs = 0, print_config = 0, keep = 0, quiet = 0, fix_step = -1, threads = 2;
+    int noffs = 0, print_config = 0, keep = 0, quiet = 0, fix_step = -1, threads = 0;
     const char *records_dir = NULL;
     double rate = -1.0, window = -1.0;
     enum { O_CONFIG = 256, O_PRINT, O_CSV, O_SBET, O_FNV, O_GEO, O_TOFF, O_ORIGIN, O_RATE,
@@ -1666,6 +1668,10 @@ int main(int argc, char **argv)
             return die_usage(msg);
         }
         }
+    }
+    if (threads == 0) {            /* a second thread only pays with a second CPU */
+        cpu_set_t cs;
+        threads = sched_getaffinity(0, sizeof cs, &cs) == 0 && CPU_COUNT(&cs) < 2 ? 1 : 2;
     }
     r->threads = threads;
     smooth_config_default(&r->cfg);

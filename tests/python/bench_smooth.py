@@ -12,7 +12,11 @@ committed, regenerated when missing) and times, in the same run, on each:
   smooth       aidnav-smooth LOG -o OUT.lcmlog (every epoch's NAV_DEADRECKON,
                NAV_FILTERED, NAV_SMOOTHED: the forward pass, the smoother);
   smooth_csv_sbet  the same with --csv and --sbet (the SBET's smrmsg, JSON
-               sidecar and export log included).
+               sidecar and export log included);
+  smooth_threads1  aidnav-smooth --threads 1 LOG -o OUT.lcmlog: the same work
+               in one thread (the default runs the input stage and the
+               backward pass's outputs in threads of their own: their gain
+               is the difference, on a machine with a free core).
 
 The programs are run interleaved, round after round (the order rotated each
 round), so that the machine's load falls on all of them alike; each one's
@@ -85,11 +89,11 @@ def run_peer(peer, maxrss, log):
     return wall, rss, events, p.cpu_s
 
 
-def run_smooth(smooth, maxrss, log, work, exports):
+def run_smooth(smooth, maxrss, log, work, exports, extra=()):
     # Through the small maxrss launcher: Linux carries ru_maxrss across exec,
     # so a child forked from this Python process would report Python's pages.
     clean(work)
-    args = [str(maxrss), str(smooth), str(log), "-o", str(work / "out.lcmlog")]
+    args = [str(maxrss), str(smooth), str(log), "-o", str(work / "out.lcmlog"), *extra]
     if exports:
         args += ["--csv", str(work / "out.csv"), "--sbet", str(work / "out.sbet")]
     wall, p = timed(args, stderr=subprocess.PIPE, text=True)
@@ -132,6 +136,8 @@ def main():
         "liblcm_read": lambda log: run_peer(a.peer, a.maxrss, log),
         "smooth": lambda log: run_smooth(b / "aidnav-smooth", a.maxrss, log, work, False),
         "smooth_csv_sbet": lambda log: run_smooth(b / "aidnav-smooth", a.maxrss, log, work, True),
+        "smooth_threads1": lambda log: run_smooth(b / "aidnav-smooth", a.maxrss, log, work, False,
+                                                  ("--threads", "1")),
     }
     if a.baseline:
         progs["smooth_baseline"] = lambda log: run_smooth(a.baseline, a.maxrss, log, work, False)
@@ -139,6 +145,7 @@ def main():
     smooths = [n for n in progs if n.startswith("smooth")]
     names = list(progs)
     res = {}
+    load_start = os.getloadavg()
     for h in hours:
         log = mission(b / "aidnav-sim", work, h * 3600)
         runs = {n: [] for n in names}
@@ -194,12 +201,17 @@ def main():
         "method": "interleaved rounds (order rotated), best-of-N wall time; page cache warm; "
                   "outputs removed before each aidnav-smooth run; cpu_ratio: best-of-N user + system "
                   "time, the same ratio less the machine's load",
+        "load_average_at_start": load_start,
         "load_average_at_end": os.getloadavg(),
+        "cpus": os.cpu_count(),
         "programs": {"cat": "cat LOG > /dev/null",
                      "liblcm_read": "tests/bench/lcm_read_peer.c: lcm_eventlog_read_next_event + "
                                     "lcm-gen C decoders of the 5 input channels",
                      "smooth": "aidnav-smooth LOG -o OUT.lcmlog (DR, filtered, smoothed per epoch)",
-                     "smooth_csv_sbet": "the same + --csv + --sbet (smrmsg, sidecar, export log)"},
+                     "smooth_csv_sbet": "the same + --csv + --sbet (smrmsg, sidecar, export log)",
+                     "smooth_threads1": "aidnav-smooth --threads 1 LOG -o OUT.lcmlog (the same in one "
+                                        "thread; the default: input stage and outputs in threads of "
+                                        "their own)"},
     }
     pathlib.Path(a.out).write_text(json.dumps(out, indent=1) + "\n")
     print(f"{'mission':>8} {'messages':>10} {'program':>24} {'best s':>8} {'median s':>9} {'cpu s':>7}"
