@@ -1014,6 +1014,81 @@ aidnav_status_t aidnav_smooth(aidnav_t *nav, aidnav_solution_fn cb, void *ctx)
     return deliver(nav, cb, ctx);
 }
 
+/* The hook of aidnav_smooth_hook, between lkf's and the caller's: the
+ * record's time (backwards from the last record's by the step lengths) and
+ * whether it is its epoch's delivered record. */
+typedef struct {
+    aidnav_rts_hook_fn hook;
+    void *ctx;
+    int64_t t;                     /* time of the record the next call gets */
+    int next_is_inflation;         /* the record after it is an inflation record */
+    uint64_t calls;
+    int stopped;                   /* the caller's hook asked to stop */
+} rts_hook_ctx_t;
+
+static int rts_hook(void *hctx, uint64_t k, const uint8_t *user, const double *G,
+                    const double *Ps)
+{
+    rts_hook_ctx_t *h = (rts_hook_ctx_t *)hctx;
+    aidnav_rts_step_t s;
+    double du[3];
+    int64_t dt_us;
+    uint32_t nl, flags;
+    user_decode(user, du, &dt_us, &nl, &flags);
+    s.record = k;
+    s.utime = h->t;
+    s.delivered = !h->next_is_inflation;
+    s.inflation = k > 0 && dt_us == 0;
+    s.G = G;
+    s.P = Ps;
+    h->t -= dt_us;
+    h->next_is_inflation = s.inflation;
+    h->calls++;
+    if (h->hook(h->ctx, &s) != 0) {
+        h->stopped = 1;
+        return 1;
+    }
+    return 0;
+}
+
+aidnav_status_t aidnav_smooth_hook(aidnav_t *nav, aidnav_solution_fn cb, void *ctx,
+                                   aidnav_rts_hook_fn hook, void *hook_ctx)
+{
+    rts_hook_ctx_t h;
+    lkf_status_t ls;
+    uint64_t k;
+    if (!hook) return aidnav_smooth(nav, cb, ctx);
+    if (!nav || !cb) return AIDNAV_E_ARG;
+    if (!nav->finished || nav->smoothed) return AIDNAV_E_ARG;
+    memset(&h, 0, sizeof h);
+    h.hook = hook;
+    h.ctx = hook_ctx;
+    /* the last record's time: t_init plus every step length (a navigator
+     * of aidnav_resume knows no more; for one of the forward pass this
+     * equals t_step) */
+    h.t = nav->t_init;
+    for (k = 1; k < nav->count.steps; k++) {
+        uint8_t ub[AIDNAV_USER_BYTES];
+        double du[3];
+        int64_t dt_us;
+        uint32_t nl, flags;
+        if (lkf_load(&nav->store, NAV7_N, AIDNAV_USER_BYTES, k, NULL, NULL, ub) != LKF_OK)
+            return AIDNAV_E_STORAGE;
+        user_decode(ub, du, &dt_us, &nl, &flags);
+        h.t += dt_us;
+    }
+    ls = lkf_smooth_hook(&nav->ws.rts, &nav->store, NAV7_N, AIDNAV_USER_BYTES,
+                         nav->count.steps, rts_transition, nav, rts_hook, &h);
+    nav->smoothed = 1;
+    if (ls == LKF_E_STORAGE) return AIDNAV_E_STORAGE;
+    if (h.stopped) return AIDNAV_E_CALLBACK;
+    if (ls != LKF_OK) return AIDNAV_E_NUMERIC;
+    /* every record seen once, and the step lengths read in the pass add up
+     * to those of the scan above (records that changed under us: storage) */
+    if (h.calls != nav->count.steps || h.t != nav->t_init) return AIDNAV_E_STORAGE;
+    return deliver(nav, cb, ctx);
+}
+
 aidnav_status_t aidnav_resume(aidnav_t *nav, const aidnav_config_t *cfg,
                               const lkf_storage_t *store, uint64_t nrec, int64_t t_init,
                               double origin_latitude, double origin_longitude)

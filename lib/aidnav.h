@@ -358,6 +358,38 @@ aidnav_status_t aidnav_finish(aidnav_t *nav);
  */
 aidnav_status_t aidnav_smooth(aidnav_t *nav, aidnav_solution_fn cb, void *ctx);
 
+/*
+ * aidnav_smooth with a hook into the RTS pass (lkf_smooth_hook), for a
+ * caller that carries matrices of its own backwards, e.g. the smoothed
+ * cross-covariance of two epochs (aidnav-smooth --cross-cov):
+ *     Cov(err_s(a), err_s(b)) = G_a G_{a+1} ... G_{b-1} P_s(b)   (records a < b)
+ * over every record between them, inflation records included (their G is
+ * that of F = I).  hook(hook_ctx, s) is called once per record during the
+ * backward pass, last record first, before any solution is delivered; s
+ * (valid during the call) gives the record, its utime, whether it is the
+ * record whose smoothed solution aidnav_smooth delivers for its epoch (the
+ * last record of its time: delivered = 1) and whether it is an inflation
+ * record, the gain G_k (NULL for the last record) and P_s(k), 7 x 7 in the
+ * state order of nav7.h (NAV7_PN, NAV7_PE, NAV7_PSI: the north, east and
+ * heading of the delivered solution), rows LKF_NMAX doubles apart.  A
+ * non-zero return stops the pass: AIDNAV_E_CALLBACK (the records are then
+ * unusable).  The smoothed solutions are bit-identical with and without a
+ * hook; hook = NULL is aidnav_smooth.  Cost: one extra read of every
+ * record's user bytes (the last record's time for a resumed navigator),
+ * the hook's own work, and about 2 n^2 copies per record.
+ */
+typedef struct {
+    uint64_t record;               /* k */
+    int64_t utime;                 /* us, the record's time */
+    int delivered;                 /* 1: the epoch's delivered record */
+    int inflation;                 /* 1: an inflation record (§5a) */
+    const double *G;               /* G_k (NULL for the last record) */
+    const double *P;               /* P_s(k) */
+} aidnav_rts_step_t;
+typedef int (*aidnav_rts_hook_fn)(void *hook_ctx, const aidnav_rts_step_t *s);
+aidnav_status_t aidnav_smooth_hook(aidnav_t *nav, aidnav_solution_fn cb, void *ctx,
+                                   aidnav_rts_hook_fn hook, void *hook_ctx);
+
 /* Hash of every configuration field (and the record version): storage
  * files record it, so records are never smoothed with another model. */
 uint64_t aidnav_config_hash(const aidnav_config_t *cfg);

@@ -1196,9 +1196,35 @@ LKF_INLINE lkf_status_t rts_lane_load(lkf_rts_lane_t *g, const lkf_storage_t *st
     return LKF_OK;
 }
 
+/*
+ * The hook of lkf_smooth_hook for the step lane g has just smoothed (record
+ * k): G_k = C (g->C holds C') into g->U and the symmetric P_s(k) (ws->Ps,
+ * upper triangle) into ws->D, both n x n in rows W apart.  U and D are
+ * scratch of the recursion (rts_gain rewrites U, rts_recursion D, before
+ * either is read again, and only their upper triangles are read): the
+ * smoothed results do not depend on the hook.  Not inlined: the pass
+ * without a hook keeps its code as it was.
+ */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static int rts_hook_call(lkf_rts_t *ws, lkf_rts_lane_t *g, const uint8_t *user, uint64_t k,
+                         int n, lkf_smooth_hook_fn hook, void *hook_ctx)
+{
+    double (*Gk)[W] = g->U, (*Pk)[W] = ws->D;
+    int i, j;
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) {
+            Gk[i][j] = g->C[j][i];
+            Pk[i][j] = j >= i ? ws->Ps[i][j] : ws->Ps[j][i];
+        }
+    return hook(hook_ctx, k, user, &Gk[0][0], &Pk[0][0]);
+}
+
 LKF_INLINE lkf_status_t smooth_n(lkf_rts_t *ws, const lkf_storage_t *st,
                                  size_t user_bytes, uint64_t nrec,
                                  lkf_transition_fn transition, void *ctx,
+                                 lkf_smooth_hook_fn hook, void *hook_ctx,
                                  int n, int nr)
 {
     lkf_rts_lane_t *const g = ws->lane;
@@ -1207,6 +1233,8 @@ LKF_INLINE lkf_status_t smooth_n(lkf_rts_t *ws, const lkf_storage_t *st,
 
     if (rts_record_n(&g[0], st, size, user_bytes, k, ws->xs, ws->Ps, n) != 0) return LKF_E_STORAGE;
     memcpy(ws->user_next, g[0].recp + size - user_bytes, user_bytes);
+    /* the last record: smoothed = filtered, P_s complete (unpacked) */
+    if (hook && hook(hook_ctx, k, ws->user_next, NULL, &ws->Ps[0][0]) != 0) return LKF_E_CALLBACK;
 
     while (k > 0) {
         /* lanes j < nl take steps k-1-j; a failure to load lane j is
@@ -1232,6 +1260,9 @@ LKF_INLINE lkf_status_t smooth_n(lkf_rts_t *ws, const lkf_storage_t *st,
             pack_xp(g[j].recp, ws->xs, &ws->Ps[0][0], n);
             if (!st->map && st->write(st->ctx, k - 1 - (uint64_t)j, g[j].rec, size) != 0)
                 return LKF_E_STORAGE;
+            if (hook && rts_hook_call(ws, &g[j], g[j].recp + size - user_bytes,
+                                      k - 1 - (uint64_t)j, n, hook, hook_ctx) != 0)
+                return LKF_E_CALLBACK;
         }
         if (err != LKF_OK) return err;
         memcpy(ws->user_next, g[nl - 1].recp + size - user_bytes, user_bytes);
@@ -1251,6 +1282,22 @@ lkf_status_t lkf_smooth(lkf_rts_t *ws, const lkf_storage_t *st, int n,
         return LKF_E_ARG;
     if (nrec == 0) return LKF_OK;
     memset(ws, 0, sizeof *ws);
-    CALL_N(rc =, smooth_n, n, ws, st, user_bytes, nrec, transition, ctx);
+    CALL_N(rc =, smooth_n, n, ws, st, user_bytes, nrec, transition, ctx, NULL, NULL);
+    return rc;
+}
+
+lkf_status_t lkf_smooth_hook(lkf_rts_t *ws, const lkf_storage_t *st, int n,
+                             size_t user_bytes, uint64_t nrec,
+                             lkf_transition_fn transition, void *ctx,
+                             lkf_smooth_hook_fn hook, void *hook_ctx)
+{
+    lkf_status_t rc;
+    if (!hook) return lkf_smooth(ws, st, n, user_bytes, nrec, transition, ctx);
+    if (!ws || !st || !st->read || !st->write || !transition || n < 1 ||
+        n > LKF_NMAX || user_bytes > LKF_USER_MAX)
+        return LKF_E_ARG;
+    if (nrec == 0) return LKF_OK;
+    memset(ws, 0, sizeof *ws);
+    CALL_N(rc =, smooth_n, n, ws, st, user_bytes, nrec, transition, ctx, hook, hook_ctx);
     return rc;
 }

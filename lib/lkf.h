@@ -338,6 +338,35 @@ lkf_status_t lkf_smooth(lkf_rts_t *ws, const lkf_storage_t *st, int n,
                         size_t user_bytes, uint64_t nrec,
                         lkf_transition_fn transition, void *ctx);
 
+/*
+ * The same backward pass with a hook that sees the matrices of every step,
+ * for a caller that carries matrices of its own through the pass (e.g. the
+ * smoothed cross-covariance of two steps, below).  After record k is
+ * smoothed and rewritten, hook(hook_ctx, k, user, G, Ps) is called, in step
+ * order k = nrec-1, nrec-2, ..., 0:
+ *     user   the user bytes of record k (user_bytes of them)
+ *     G      the RTS gain G_k = P_f(k) F_{k+1}' P_p(k+1)^-1 (n x n), NULL
+ *            for the last record (which has no later step)
+ *     Ps     the smoothed covariance P_s(k) (n x n, exactly symmetric)
+ * both row-major with rows LKF_NMAX doubles apart: element (i, j) at
+ * [i * LKF_NMAX + j], i, j < n; valid only during the call (they lie in
+ * the workspace).  The smoothed errors of two steps j > k are correlated:
+ *     Cov(x_s(k) - x(k), x_s(j) - x(j)) = G_k G_{k+1} ... G_{j-1} P_s(j)
+ * (Rauch, Tung & Striebel 1965; P_s(k,j) = G_k P_s(k+1,j)): a caller
+ * starts a carry M = P_s(j) (or some of its columns) at step j and
+ * multiplies it by G from the left at every earlier step.  A non-zero
+ * return stops the pass with LKF_E_CALLBACK (records k.. smoothed).  The
+ * smoothed records are bit-identical with and without a hook (the hook's
+ * matrices are built in scratch the pass rewrites before reading); hook =
+ * NULL is lkf_smooth.
+ */
+typedef int (*lkf_smooth_hook_fn)(void *hook_ctx, uint64_t k, const uint8_t *user,
+                                  const double *G, const double *Ps);
+lkf_status_t lkf_smooth_hook(lkf_rts_t *ws, const lkf_storage_t *st, int n,
+                             size_t user_bytes, uint64_t nrec,
+                             lkf_transition_fn transition, void *ctx,
+                             lkf_smooth_hook_fn hook, void *hook_ctx);
+
 /* Cholesky factor of an n x n SPD matrix: L in the lower triangle, in
  * place; the strict upper triangle is left unchanged. */
 lkf_status_t lkf_cholesky(double A[LKF_NMAX][LKF_NMAX], int n);
