@@ -20,7 +20,9 @@ SMOOTH_CFLAGS   = $(TOOL_CFLAGS) -D_GNU_SOURCE -Isrc/common -Isrc/smooth -I$(LCM
 LCMGEN_CFLAGS   = -std=gnu11 -O2 -g $(PREFIX_MAP) -w -I$(LCMGEN_C) -I$(LCM_WHEEL_INC)
 
 SMOOTH_LCMGEN_OBJS := $(patsubst %,$(SMOOTH_DIR)/lcmgen/aidnav_%.o,attitude_t depth_t dvl_t heading_t nav_t position_fix_t)
-SMOOTH_OBJS := $(patsubst %,$(SMOOTH_DIR)/%.o,lcmlog smooth_config smooth_decode utime_judge smooth_merge smooth_export smooth_encode aidnav_smooth)
+SMOOTH_OBJS := $(patsubst %,$(SMOOTH_DIR)/%.o,lcmlog smooth_config smooth_decode utime_judge smooth_merge smooth_export smooth_encode aidnav_smooth smooth_crosscov)
+# --picks: aidnav-verify's own picks reader (mk/smooth_xcov.mk)
+SMOOTH_OBJS += $(BUILD)/verify/verify_io.o
 SMOOTH_HDRS := src/common/lcmlog.h src/common/smooth.h src/smooth/smooth_export.h src/smooth/smooth_encode.h src/common/smooth_decode.h src/common/utime_judge.h $(wildcard lib/*.h)
 
 $(SMOOTH_DIR)/lcmgen/%.o: $(LCMGEN_STAMP)

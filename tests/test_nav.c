@@ -432,6 +432,86 @@ static void a_restored_or_resumed_navigator_smooths_like_the_uninterrupted_run(v
     for (k = 0; k < nref; k++) assert_memory_equal(&SMOO[k], &ref[k], sizeof ref[k]);
 }
 
+/* Issue 12: aidnav_smooth_hook (the smoothed cross-covariance's entry): one
+ * call per record in step order, the times and delivered flags of the
+ * epochs aidnav_smooth delivers, inflation records flagged, P_s of a
+ * delivered record that of its solution, G only before the last record;
+ * the solutions bit-identical with and without the hook, also for a
+ * resumed navigator (whose last time the hook finds from the records). */
+typedef struct {
+    long calls, delivered, inflations, bad_order, g_null_wrong, sigma_wrong, stop_at;
+    uint64_t next_k;
+} hook_log_t;
+static hook_log_t HL;
+static int log_hook(void *ctx, const aidnav_rts_step_t *s)
+{
+    hook_log_t *h = (hook_log_t *)ctx;
+    if (s->record != h->next_k) h->bad_order++;
+    h->next_k = s->record - 1;
+    if ((s->G == NULL) != (h->calls == 0)) h->g_null_wrong++;
+    h->calls++;
+    if (s->inflation) h->inflations++;
+    if (s->delivered) {
+        /* the epochs backwards: SMOO (the run without a hook) forwards */
+        const long j = NS - 1 - h->delivered;
+        if (j < 0 || SMOO[j].utime != s->utime ||
+            sqrt(s->P[NAV7_PN * LKF_NMAX + NAV7_PN]) != SMOO[j].sigma_north ||
+            sqrt(s->P[NAV7_PSI * LKF_NMAX + NAV7_PSI]) != SMOO[j].sigma_heading ||
+            s->P[NAV7_PN * LKF_NMAX + NAV7_PE] != SMOO[j].cov_north_east ||
+            s->P[NAV7_PE * LKF_NMAX + NAV7_PN] != SMOO[j].cov_north_east)
+            h->sigma_wrong++;
+        h->delivered++;
+    }
+    return h->stop_at >= 0 && h->calls > h->stop_at;
+}
+static aidnav_solution_t SMOO_HOOK[MAXREC];
+static long NSH;
+static int collect_hook(void *ctx, const aidnav_solution_t *s) { (void)ctx; if (NSH < MAXREC) SMOO_HOOK[NSH] = *s; NSH++; return 0; }
+
+static void smooth_hook_sees_every_record_and_leaves_the_solutions_bit_identical(void **st)
+{
+    static aidnav_t nav2;
+    tm_config_t tc; aidnav_config_t cfg; aidnav_mem_t m; lkf_storage_t s;
+    long k, pass;
+    (void)st;
+    tm_config_default(&tc); aidnav_config_default(&cfg);
+    tc.duration = 1200;
+    tc.gap_start = 700; tc.gap_len = 300;        /* an inflation record */
+    run_truth(&tc, &cfg);                        /* SMOO: without a hook */
+    assert_true(NAV.count.inflations >= 1);
+    for (pass = 0; pass < 3; pass++) {
+        aidnav_t *nv = &NAV;
+        aidnav_mem_init(&m, BUF, sizeof BUF); s = aidnav_mem_storage(&m);
+        assert_int_equal(aidnav_init(&NAV, &cfg, &s), AIDNAV_OK);
+        assert_int_equal(tm_run(&tc, &NAV, NULL, NULL), 0);
+        assert_int_equal(aidnav_finish(&NAV), AIDNAV_OK);
+        if (pass == 1) {                         /* resumed: the scan finds the times */
+            assert_int_equal(aidnav_resume(&nav2, &cfg, &s, aidnav_record_count(&NAV), NAV.t_init,
+                                           NAV.origin_lat, NAV.origin_lon), AIDNAV_OK);
+            nv = &nav2;
+        }
+        memset(&HL, 0, sizeof HL);
+        HL.next_k = aidnav_record_count(nv) - 1;
+        HL.stop_at = pass == 2 ? 10 : -1;
+        NSH = 0;
+        if (pass == 2) {                         /* the hook asks to stop */
+            assert_int_equal(aidnav_smooth_hook(nv, collect_hook, NULL, log_hook, &HL), AIDNAV_E_CALLBACK);
+            assert_int_equal(HL.calls, 11);
+            assert_int_equal(NSH, 0);
+            continue;
+        }
+        assert_int_equal(aidnav_smooth_hook(nv, collect_hook, NULL, log_hook, &HL), AIDNAV_OK);
+        assert_int_equal(HL.calls, (long)aidnav_record_count(nv));
+        assert_int_equal(HL.bad_order, 0);
+        assert_int_equal(HL.g_null_wrong, 0);
+        assert_int_equal(HL.delivered, NS);
+        assert_int_equal(HL.inflations, (long)NAV.count.inflations);
+        assert_int_equal(HL.sigma_wrong, 0);
+        assert_int_equal(NSH, NS);
+        for (k = 0; k < NS; k++) assert_memory_equal(&SMOO_HOOK[k], &SMOO[k], sizeof SMOO[k]);
+    }
+}
+
 static void bad_samples_return_a_status_and_leave_the_state_byte_identical(void **st)
 {
     static aidnav_t before;
@@ -569,6 +649,7 @@ int main(void)
         cmocka_unit_test(gap_beyond_max_gap_and_utime_extremes_are_refused_unchanged),
         cmocka_unit_test(results_do_not_depend_on_how_often_outputs_are_requested),
         cmocka_unit_test(a_restored_or_resumed_navigator_smooths_like_the_uninterrupted_run),
+        cmocka_unit_test(smooth_hook_sees_every_record_and_leaves_the_solutions_bit_identical),
         cmocka_unit_test(bad_samples_return_a_status_and_leave_the_state_byte_identical),
         cmocka_unit_test(storage_failure_returns_a_status_and_leaves_the_state_byte_identical),
         cmocka_unit_test(foreign_truncated_or_other_config_storage_files_are_rejected),

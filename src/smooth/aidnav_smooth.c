@@ -39,6 +39,7 @@
 
 #include "aidnav_nav_t.h"
 #include "smooth_encode.h"
+#include "smooth_crosscov.h"
 #include "aidnav_store_file.h"
 #include "navd_records.h"
 
@@ -94,6 +95,20 @@ static const char *usage_text =
 "                        step starts a new fix-error regime: a first pass\n"
 "                        finds the steps, the second corrects every later fix\n"
 "                        by the step, so the vehicle's track stays continuous\n"
+"  --picks F             sonar target picks (aidnav-verify's CSV contract) for\n"
+"  --cross-cov F         the cross-covariance of the smoothed errors at the\n"
+"                        epochs of every two picks at least S apart, in one\n"
+"                        segment: one CSV row per pair, c_xy = Cov(error of x at\n"
+"                        epoch a, error of y at epoch b), x, y in north, east (m)\n"
+"                        and heading (rad); docs/VERIFY.md. Both or neither\n"
+"  --cross-cov-min-separation S\n"
+"                        seconds between the two picks of a pair (default 1800,\n"
+"                        aidnav-verify's --min-separation; 0: also each pick with\n"
+"                        itself, the smoothed covariance of its epoch)\n"
+"  --cross-cov-retire R  drop a pick's carry when all 21 correlations of its\n"
+"                        epoch's (north, east, heading) errors with the 7 states\n"
+"                        are below R (default 1e-6; its later pairs are left out\n"
+"                        as negligible and counted); 0: never (exact)\n"
 "  --summary-json F      the summary as JSON (counts, gaps, recoveries, fix\n"
 "                        steps, segments, faults, exit status)\n"
 "  --quiet               no progress and no summary on stderr (a run with\n"
@@ -214,6 +229,7 @@ typedef struct {
     int recov_cursor;
     const char *summary_json;
     char summary_tmp[1100];
+    smooth_xcov_t xc;              /* --picks/--cross-cov (smooth_crosscov.h) */
 } run_t;
 
 static double now_s(void)
@@ -536,6 +552,7 @@ static int fail(run_t *r, smooth_merge_t *m, int keep, const char *msg)
     }
     if (r->out_tmp[0]) unlink(r->out_tmp);
     smooth_export_abort(&r->x);
+    smooth_xcov_abort(&r->xc);
     if (r->fs.f) aidnav_file_close(&r->fs);
     cleanup_temp(r, keep);
     if (m) smooth_merge_close(m);
@@ -566,6 +583,10 @@ static int close_outputs(run_t *r)
         snprintf(r->err, sizeof r->err, "%s", r->x.err);
         return -1;
     }
+    if (smooth_xcov_close(&r->xc) != 0) {
+        snprintf(r->err, sizeof r->err, "%s", r->xc.err);
+        return -1;
+    }
     return 0;
 }
 
@@ -573,6 +594,10 @@ static int commit_outputs(run_t *r)
 {
     if (smooth_export_commit(&r->x) != 0) {
         snprintf(r->err, sizeof r->err, "%s", r->x.err);
+        return -1;
+    }
+    if (smooth_xcov_commit(&r->xc) != 0) {
+        snprintf(r->err, sizeof r->err, "%s", r->xc.err);
         return -1;
     }
     if (r->summary_json && r->summary_tmp[0]) {
@@ -600,6 +625,7 @@ static void on_signal(int sig)
 {
     if (R.out_tmp[0]) unlink(R.out_tmp);
     if (R.summary_tmp[0]) unlink(R.summary_tmp);
+    if (R.xc.active && R.xc.tmp[0]) unlink(R.xc.tmp);
     for (int i = 0; i < SMOOTH_EXPORT_FILES; i++)
         if (R.x.tmp[i][0]) unlink(R.x.tmp[i]);
     if (!R.keep) {
@@ -668,6 +694,13 @@ static int check_outputs(run_t *r, const char *const *inputs, int ninputs, const
             snprintf(outs[n], sizeof outs[n], "%.1090s.partial", ex[i]);
             what[n++] = "a temporary of an export";
         }
+    }
+    if (r->xc.out_path) {
+        if (strlen(r->xc.out_path) + 9 >= sizeof outs[0]) return die_usage("--cross-cov: path too long");
+        snprintf(outs[n], sizeof outs[n], "%s", r->xc.out_path);
+        what[n++] = "--cross-cov";
+        snprintf(outs[n], sizeof outs[n], "%s.partial", r->xc.out_path);
+        what[n++] = "a temporary of --cross-cov";
     }
     for (int i = 0; i < n; i++) {
         struct stat st;
@@ -832,8 +865,8 @@ static int smooth_records(run_t *r, const char *dir, int quiet)
     r->grid_us = r->cfg.rate_hz > 0.0 ? (int64_t)llround(1e6 / r->cfg.rate_hz) : 0;
     r->t_start = now_s();
     double t1 = now_s();
-    aidnav_status_t smst = aidnav_smooth(&r->nav, on_smoothed, r);
-    if (smst == AIDNAV_E_CALLBACK) return fail(r, NULL, 0, r->err);
+    aidnav_status_t smst = smooth_xcov_smooth(&r->xc, &r->nav, r->side, on_smoothed, r);
+    if (smst == AIDNAV_E_CALLBACK) return fail(r, NULL, 0, r->xc.err[0] ? r->xc.err : r->err);
     if (smst != AIDNAV_OK) {
         snprintf(msg, sizeof msg, "smoothing the records of %s failed (%s: %s)", dir,
                  aidnav_status_str(smst), aidnav_file_error(&r->fs));
@@ -865,6 +898,18 @@ static int smooth_records(run_t *r, const char *dir, int quiet)
         if (r->depth_held)
             fprintf(stderr, "  depth: %" PRIu64 " epochs before the first DEPTH sample held out of "
                     "every output (the longest wait %.1f s)\n", r->depth_held, r->depth_held_max_s);
+        smooth_xcov_summary(&r->xc, stderr);
+    }
+    {
+        /* --picks: bad lines and picks outside are faults (exit 3), even with --quiet */
+        char xl[2][200];
+        const int nx = smooth_xcov_faults(&r->xc, xl, 2);
+        if (nx) {
+            fprintf(stderr, "aidnav-smooth: written, with faults in the input (exit 3):");
+            for (int i = 0; i < nx; i++) fprintf(stderr, "%s %s", i ? ";" : "", xl[i]);
+            fprintf(stderr, "\n");
+            return 3;
+        }
     }
     return 0;
 }
@@ -1173,9 +1218,9 @@ static int segment_close(run_t *r, smooth_merge_t *m, int detect_only, int64_t g
     r->recov_cursor = 0;
     double t1 = now_s();
     r->t_start = t1;
-    st = aidnav_smooth(&r->nav, on_smoothed, r);
+    st = smooth_xcov_smooth(&r->xc, &r->nav, r->side, on_smoothed, r);
     if (st != AIDNAV_OK) {
-        if (st == AIDNAV_E_CALLBACK) snprintf(msg, sizeof msg, "%s", r->err);
+        if (st == AIDNAV_E_CALLBACK) snprintf(msg, sizeof msg, "%s", r->xc.err[0] ? r->xc.err : r->err);
         else snprintf(msg, sizeof msg, "smoothing: %s (%s)", aidnav_status_str(st),
                       aidnav_file_error(&r->fs));
         return fail(r, m, r->keep, msg);
@@ -1334,6 +1379,11 @@ static void judge(const run_t *r, const smooth_merge_t *m, verdict_t *v)
     if (r->fixes_corrected)
         add_fault(v, 0, "%" PRIu64 " fixes corrected by the fix steps of --fix-step split",
                   r->fixes_corrected);
+    {
+        char xl[2][200];
+        const int nx = smooth_xcov_faults(&r->xc, xl, 2);
+        for (int i = 0; i < nx; i++) add_fault(v, 0, "%s", xl[i]);
+    }
     for (int k = 0; k < SK_N; k++) {
         const uint64_t all = v->used[k] + v->discarded[k];
         if (all && (double)v->discarded[k] > r->cfg.max_discard * (double)all)
@@ -1532,6 +1582,7 @@ static int finish_run(run_t *r, smooth_merge_t *m)
         if (r->summary_json) fprintf(stderr, ", %s", r->summary_json);
         if (r->keep) fprintf(stderr, ", kept %s and %s", r->store_path, r->side_path);
         fprintf(stderr, "\n");
+        smooth_xcov_summary(&r->xc, stderr);
     }
     if (status) {                  /* even with --quiet: a faulty result must not look clean */
         fprintf(stderr, "aidnav-smooth: %s (exit %d):", status == EXIT_UNTRUSTED
@@ -1545,6 +1596,16 @@ static int finish_run(run_t *r, smooth_merge_t *m)
 
 static smooth_merge_t M;
 
+/* --picks/--cross-cov: the picks read up front (bad lines on stderr). */
+static int open_xcov(run_t *r, const char *picks, const char *out, double sep, double retire)
+{
+    if (smooth_xcov_open(&r->xc, picks, out, sep, retire, stderr) != 0) {
+        fprintf(stderr, "aidnav-smooth: %s\n", r->xc.err);
+        return 1;
+    }
+    return 0;
+}
+
 int main(int argc, char **argv)
 {
     run_t *r = &R;
@@ -1553,8 +1614,11 @@ int main(int argc, char **argv)
     int noffs = 0, print_config = 0, keep = 0, quiet = 0, fix_step = -1;
     const char *records_dir = NULL;
     double rate = -1.0, window = -1.0;
+    const char *picks = NULL, *xcov = NULL;
+    double xcov_sep = SMOOTH_XCOV_MIN_SEP_DEFAULT, xcov_retire = SMOOTH_XCOV_RETIRE_DEFAULT;
     enum { O_CONFIG = 256, O_PRINT, O_CSV, O_SBET, O_FNV, O_GEO, O_TOFF, O_ORIGIN, O_RATE,
-           O_KEEP, O_QUIET, O_WINDOW, O_RECORDS, O_FIXSTEP, O_SUMMARY };
+           O_KEEP, O_QUIET, O_WINDOW, O_RECORDS, O_FIXSTEP, O_SUMMARY, O_PICKS, O_XCOV,
+           O_XCOV_SEP, O_XCOV_RETIRE };
     static const struct option opts[] = {
         {"output", required_argument, 0, 'o'}, {"config", required_argument, 0, O_CONFIG},
         {"print-config", no_argument, 0, O_PRINT}, {"csv", required_argument, 0, O_CSV},
@@ -1565,6 +1629,9 @@ int main(int argc, char **argv)
         {"keep-storage", no_argument, 0, O_KEEP}, {"quiet", no_argument, 0, O_QUIET},
         {"fix-step", required_argument, 0, O_FIXSTEP},
         {"summary-json", required_argument, 0, O_SUMMARY},
+        {"picks", required_argument, 0, O_PICKS}, {"cross-cov", required_argument, 0, O_XCOV},
+        {"cross-cov-min-separation", required_argument, 0, O_XCOV_SEP},
+        {"cross-cov-retire", required_argument, 0, O_XCOV_RETIRE},
         {"help", no_argument, 0, 'h'}, {0, 0, 0, 0}};
     int c;
     char *end;
@@ -1601,6 +1668,18 @@ int main(int argc, char **argv)
             else return die_usage("--fix-step wants report or split");
             break;
         case O_SUMMARY: r->summary_json = optarg; break;
+        case O_PICKS: picks = optarg; break;
+        case O_XCOV: xcov = optarg; break;
+        case O_XCOV_SEP:
+            xcov_sep = strtod(optarg, &end);
+            if (*end || !(xcov_sep >= 0.0 && xcov_sep <= 1e7))
+                return die_usage("--cross-cov-min-separation wants seconds, 0..1e7");
+            break;
+        case O_XCOV_RETIRE:
+            xcov_retire = strtod(optarg, &end);
+            if (*end || !(xcov_retire >= 0.0 && xcov_retire < 1.0))
+                return die_usage("--cross-cov-retire wants a correlation, 0 <= R < 1 (0: never)");
+            break;
         case O_RECORDS: records_dir = optarg; break;
         case O_QUIET: quiet = 1; break;
         case 'h': fputs(usage_text, stdout); return 0;
@@ -1641,6 +1720,8 @@ int main(int argc, char **argv)
         smooth_config_print(&r->cfg, stdout);
         return 0;
     }
+    if (!picks != !xcov) return die_usage("--picks and --cross-cov go together");
+    r->xc.out_path = xcov;         /* for check_outputs; smooth_xcov_open sets the rest */
     int nlogs = argc - optind;
     if (records_dir) {
         if (nlogs > 0)
@@ -1649,8 +1730,9 @@ int main(int argc, char **argv)
         if (noffs || window >= 0.0)
             return die_usage("--time-offset and --window apply to input logs, not to --records");
         if (!r->out) return die_usage("no output given (-o OUT.lcmlog)");
-        const char *in[2] = {config, NULL};
-        if (check_outputs(r, in, 1, records_dir) != 0) return 2;
+        const char *in[2] = {config, picks};
+        if (check_outputs(r, in, 2, records_dir) != 0) return 2;
+        if (xcov && open_xcov(r, picks, xcov, xcov_sep, xcov_retire) != 0) return 1;
         signal(SIGINT, on_signal);
         signal(SIGTERM, on_signal);
         return smooth_records(r, records_dir, quiet);
@@ -1660,11 +1742,13 @@ int main(int argc, char **argv)
     if (nlogs > SMOOTH_MAX_LOGS) return die_usage("too many input logs (at most 64)");
     if (!r->out) return die_usage("no output given (-o OUT.lcmlog)");
     {
-        const char *in[SMOOTH_MAX_LOGS + 1];
+        const char *in[SMOOTH_MAX_LOGS + 2];
         for (int i = 0; i < nlogs; i++) in[i] = logs[i];
         in[nlogs] = config;
-        if (check_outputs(r, in, nlogs + 1, NULL) != 0) return 2;
+        in[nlogs + 1] = picks;
+        if (check_outputs(r, in, nlogs + 2, NULL) != 0) return 2;
     }
+    if (xcov && open_xcov(r, picks, xcov, xcov_sep, xcov_retire) != 0) return 1;
     signal(SIGINT, on_signal);
     signal(SIGTERM, on_signal);
     int64_t offset_us[SMOOTH_MAX_LOGS] = {0};
