@@ -1292,7 +1292,8 @@ lkf_status_t lkf_smooth_hook(lkf_rts_t *ws, const lkf_storage_t *st, int n,
                              lkf_smooth_hook_fn hook, void *hook_ctx)
 {
     lkf_status_t rc;
-    if (!hook) return lkf_smooth(ws, st, n, user_bytes, nrec, transition, ctx);
+    /* (hook NULL runs as lkf_smooth: the test in smooth_n skips it; not a
+     * call of lkf_smooth, which GCC would then split, and warn about) */
     if (!ws || !st || !st->read || !st->write || !transition || n < 1 ||
         n > LKF_NMAX || user_bytes > LKF_USER_MAX)
         return LKF_E_ARG;
