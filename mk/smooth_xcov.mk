@@ -8,13 +8,14 @@
 # smooth_crosscov.c includes verify.h (the picks' type)
 $(SMOOTH_DIR)/smooth_crosscov.o: SMOOTH_CFLAGS += -Isrc/verify
 $(SMOOTH_DIR)/smooth_crosscov.o: src/smooth/smooth_crosscov.h src/verify/verify.h
+$(SMOOTH_DIR)/aidnav_smooth.o: src/smooth/smooth_crosscov.h
 
 $(BUILD)/tests/xcov-oracle: tests/c/xcov_oracle.c $(BUILD)/libaidnav.a
 	@mkdir -p $(@D)
 	$(CC) $(TOOL_CFLAGS) -Ilib $< $(BUILD)/libaidnav.a -lm -o $@
 
 .PHONY: test-crosscov
-test-crosscov: $(BUILD)/bin/aidnav-smooth $(BUILD)/bin/aidnav-sim $(BUILD)/tests/xcov-oracle $(LCMGEN_STAMP)
+test-crosscov: $(BUILD)/bin/aidnav-smooth $(BUILD)/bin/aidnav-navd $(BUILD)/bin/aidnav-sim $(BUILD)/tests/xcov-oracle $(LCMGEN_STAMP)
 	@mkdir -p $(RESULTS)
 	PYTHONPATH="$(PYTHONPATH_TOOLS):$(CURDIR)/tests/python" AIDNAV_BIN="$(CURDIR)/$(BUILD)/bin" \
 	AIDNAV_XCOV_ORACLE="$(CURDIR)/$(BUILD)/tests/xcov-oracle" \
