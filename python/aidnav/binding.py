@@ -248,8 +248,18 @@ def _config_keys():
     return out
 
 
+def _config_ranges():
+    out, i = {}, 0
+    lo, hi = ffi.new("double *"), ffi.new("double *")
+    while lib.smooth_config_key_range(i, lo, hi):
+        out[_KEYS[i][1]] = (lo[0], hi[0])
+        i += 1
+    return out
+
+
 _KEYS = _config_keys()
 _SECTION_OF = {k: s for s, k, _ in _KEYS}
+_RANGES = _config_ranges()
 
 
 def _ini_value(v):
@@ -311,6 +321,13 @@ class Config:
     def keys():
         """[(section, key, description)] of every INI key."""
         return list(_KEYS)
+
+    @staticmethod
+    def key_range(key):
+        """(lo, hi): the loader's plausible range of a key in the file's unit,
+        ends included (src/common/smooth_config.c's table); KeyError for a
+        key it does not have."""
+        return _RANGES[key]
 
     def ini(self):
         """The complete INI text (as --print-config writes it)."""

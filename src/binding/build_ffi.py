@@ -120,6 +120,7 @@ int smooth_config_check(const smooth_config_t *c, const char *what, char *err, s
 int smooth_config_set(smooth_config_t *c, const char *section, const char *key,
                       const char *value, char *err, size_t errlen);
 int smooth_config_key(size_t i, const char **section, const char **key, const char **doc);
+int smooth_config_key_range(size_t i, double *lo, double *hi);
 uint64_t aidnav_config_hash(const aidnav_config_t *cfg);
 
 typedef struct {

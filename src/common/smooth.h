@@ -44,6 +44,9 @@ int smooth_config_set(smooth_config_t *c, const char *section, const char *key,
 /* Key i of the table (0..): 1 with its section, name and description, or 0
  * past the last key. */
 int smooth_config_key(size_t i, const char **section, const char **key, const char **doc);
+/* Key i's plausible range lo .. hi in the file's unit (what the loader
+ * accepts, ends included): 1, or 0 past the last key. */
+int smooth_config_key_range(size_t i, double *lo, double *hi);
 /* Write *c as a valid, commented config file. */
 void smooth_config_print(const smooth_config_t *c, FILE *f);
 /* FNV-1a hash of the printed configuration (the storage file's config hash). */

@@ -320,6 +320,14 @@ int smooth_config_key(size_t i, const char **section, const char **key, const ch
     return 1;
 }
 
+int smooth_config_key_range(size_t i, double *lo, double *hi)
+{
+    if (i >= NKEYS) return 0;
+    *lo = keys[i].lo;
+    *hi = keys[i].hi;
+    return 1;
+}
+
 void smooth_config_print(const smooth_config_t *c, FILE *f)
 {
     fprintf(f, "; aidnav-smooth configuration (INI).  Every key is listed with its\n"

@@ -432,6 +432,30 @@ def test_config_errors_are_one_line(tmp_path):
         aidnav.Config({"smooth": {"fix_step_split": 1}})
 
 
+def test_key_range_is_the_loaders_own():
+    """Config.key_range (smooth_config_key_range) is the range the loader
+    enforces: just outside either end it refuses with that range in its
+    message, every key of the table has one."""
+    keys = [k for s, k, _ in aidnav.Config.keys()]
+    assert keys and all(len(aidnav.Config.key_range(k)) == 2 for k in keys)
+    with pytest.raises(KeyError):
+        aidnav.Config.key_range("no_such_key")
+    rng = re.compile(r"plausible range (\S+) \.\. (\S+)")
+    checked = 0
+    for sec, k, _ in aidnav.Config.keys():
+        lo, hi = aidnav.Config.key_range(k)
+        if sec != "model":           # the error-model scales: plain numbers
+            continue
+        for v in (hi * (1 + 1e-6) + 1e-12, lo * (1 - 1e-6) - 1e-12):
+            with pytest.raises(aidnav.ConfigError) as e:
+                aidnav.Config({sec: {k: v}})
+            m = rng.search(str(e.value))
+            assert m and float(m.group(1)) == pytest.approx(lo, rel=1e-9) \
+                and float(m.group(2)) == pytest.approx(hi, rel=1e-9), (k, str(e.value))
+        checked += 1
+    assert checked >= 10
+
+
 # ---- P0 asymmetry (lkf_init) -------------------------------------------------------------
 
 def test_lkf_init_takes_a_numpy_covariance_symmetric_to_rounding():

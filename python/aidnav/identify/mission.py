@@ -29,7 +29,6 @@ from __future__ import annotations
 import configparser
 import math
 import os
-import re
 
 import numpy as np
 
@@ -68,22 +67,11 @@ def flat_ini(text):
     return {k: v for s in cp.sections() for k, v in cp.items(s)}
 
 
-_RANGE = re.compile(r"plausible range (\S+) \.\. (\S+)")
-
-
 def key_range(key):
-    """(lo, hi): the C loader's plausible range of a key (probed: its error
-    message for a value outside it names the range)."""
-    lo, hi = 0.0, math.inf
-    for probe, side in ((1e-300, 0), (1e300, 1)):
-        try:
-            B.Config({key: probe})
-        except B.ConfigError as e:
-            m = _RANGE.search(str(e))
-            if m:
-                v = float(m.group(1 + side))
-                lo, hi = (v, hi) if side == 0 else (lo, v)
-    # inside by 1e-9 relative: exp(log(30)) is 30.000000000000004
+    """(lo, hi): the C loader's plausible range of a key (its table, through
+    the binding), moved inside by 1e-9 relative: exp(log(30)) is
+    30.000000000000004."""
+    lo, hi = B.Config.key_range(key)
     return lo * (1 + 1e-9), hi * (1 - 1e-9)
 
 
