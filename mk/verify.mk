@@ -30,6 +30,8 @@ $(BUILD)/tests/verify-ccdcheck: tests/c/verify_ccdcheck.c $(VERIFY_DIR)/verify_c
 
 # The figure (matplotlib): aidnav-verify-figure DIR.
 PY_TOOLS += verify-figure
+# Table 3 pooled over simulated surveys: aidnav-verify-montecarlo.
+PY_TOOLS += verify-montecarlo
 
 .PHONY: test-verify bench-verify
 test-verify: $(BUILD)/bin/aidnav-verify $(BUILD)/tests/verify-ccdcheck $(BUILD)/bin/aidnav-sim \

@@ -51,6 +51,10 @@ static const char *usage_text =
 "                         instead of theirs (the paper assumed 0.8)\n"
 "  --objects-truth F      CSV object_id,latitude_deg,longitude_deg,size_m (simulation):\n"
 "                         also the RMS of each solution's object positions against it\n"
+"  --cross-cov F          aidnav-smooth --picks PICKS.csv --cross-cov F's rows: the\n"
+"                         smoothed errors' cross-covariance at the two picks of a pair,\n"
+"                         so that the offset sigma does not assume them independent\n"
+"                         (raw: from the [raw] Markov model, cross_cov = 0 to drop)\n"
 "  --no-coverage          skip the overlap pairs, raster and GeoJSON (Table 3 only)\n"
 "  --quiet                no table on stdout and no summary on stderr\n"
 "\n"
@@ -58,10 +62,11 @@ static const char *usage_text =
 "time outside the navigation) are reported as file:line: reason, skipped and\n"
 "counted.  Exit status: 0 success; 2 bad usage; 1 an input cannot be used\n"
 "(no pick at all, unreadable log); 3 the reports were written but input was\n"
-"skipped (bad pick lines, damaged log spans): see the summary.\n"
+"skipped (bad pick or --cross-cov lines, damaged log spans, a --cross-cov file\n"
+"that matches none of the pairs): see the summary.\n"
 "The figure: aidnav-verify-figure DIR (python/aidnav/verify/figure.py).\n";
 
-enum { O_PICKS = 1000, O_CONFIG, O_PRINT, O_OUT, O_MINSEP, O_HSIG, O_TRUTH, O_QUIET, O_NOCOV };
+enum { O_PICKS = 1000, O_CONFIG, O_PRINT, O_OUT, O_MINSEP, O_HSIG, O_TRUTH, O_QUIET, O_NOCOV, O_XCOV };
 
 static int covers_cb(void *ctx, double n, double e, int *passes, int64_t *times, int max)
 {
@@ -86,8 +91,8 @@ int main(int argc, char **argv)
         {"min-separation", required_argument, 0, O_MINSEP},
         {"heading-sigma-deg", required_argument, 0, O_HSIG},
         {"objects-truth", required_argument, 0, O_TRUTH}, {"quiet", no_argument, 0, O_QUIET},
-        {"no-coverage", no_argument, 0, O_NOCOV}, {"help", no_argument, 0, 'h'}, {0, 0, 0, 0}};
-    const char *picks_path = NULL, *config = NULL, *out = ".", *truth_path = NULL;
+        {"no-coverage", no_argument, 0, O_NOCOV}, {"cross-cov", required_argument, 0, O_XCOV}, {"help", no_argument, 0, 'h'}, {0, 0, 0, 0}};
+    const char *picks_path = NULL, *config = NULL, *out = ".", *truth_path = NULL, *xcov_path = NULL;
     int print_config = 0, quiet = 0, no_cov = 0, opt;
     double minsep = -1, hsig = -1;
     char err[1400];
@@ -101,6 +106,7 @@ int main(int argc, char **argv)
         case O_TRUTH: truth_path = optarg; break;
         case O_QUIET: quiet = 1; break;
         case O_NOCOV: no_cov = 1; break;
+        case O_XCOV: xcov_path = optarg; break;
         case O_MINSEP:
             minsep = strtod(optarg, &end);
             if (*end || !(minsep >= 0) || !isfinite(minsep)) {
@@ -247,6 +253,15 @@ int main(int argc, char **argv)
             b->npass = verify_cover_object(&cv, b->n, b->e, c.object_size, c.prism_half_height, b->passes,
                                            b->pass_times, VERIFY_MAX_PASSES_PER_OBJECT);
     }
+    verify_xcovtab_t xcov = {0};
+    if (xcov_path) {
+        if (verify_read_xcov(xcov_path, &xcov, stderr, &R.xcov_bad, err, sizeof err)) {
+            fprintf(stderr, "aidnav-verify: %s\n", err);
+            return 1;
+        }
+        R.xcov = &xcov;
+        R.xcov_path = xcov_path;
+    }
     if (truth_path) {
         long tbad = 0;
         R.ntruth = verify_read_truth(truth_path, R.lat0, R.lon0, &R.truth, stderr, &tbad, err, sizeof err);
@@ -299,8 +314,18 @@ int main(int argc, char **argv)
     verify_report_compute(&R);
     if (verify_report_write(&R, out)) return 1;
     if (!quiet) verify_report_print(&R, stdout);
+    /* a --cross-cov file that matches none of the smoothed pairs was made
+     * for other picks: the sigmas fell back to independent, which must not
+     * look like success */
+    const verify_solstats_t *Ss = &R.st[SOL_SMOOTHED];
+    int xcov_unmatched = R.xcov && Ss->npairs > 0 && Ss->xcov_used == 0;
+    int xcov_bad = R.xcov_bad > 0 || Ss->xcov_not_pd > 0 || R.st[SOL_RAW].xcov_not_pd > 0;
+    if (xcov_unmatched)
+        fprintf(stderr, "aidnav-verify: %s: none of the %d smoothed pairs has a row (made for other picks? "
+                "aidnav-smooth --picks %s --cross-cov ...): their sigmas assume independence\n", xcov_path,
+                Ss->npairs, picks_path);
     int skipped = R.bad_lines > 0 || R.outside_nav > 0 || R.navstats.bad_spans || R.rawstats.bad_spans ||
-                  R.navstats.undecodable || R.rawstats.undecodable || R.truth_bad;
+                  R.navstats.undecodable || R.rawstats.undecodable || R.truth_bad || xcov_unmatched || xcov_bad;
     if (!quiet) verify_report_summary(&R, stderr);
     return skipped ? 3 : 0;
 }

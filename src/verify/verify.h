@@ -75,6 +75,9 @@ typedef struct {
     /* [raw] the unfiltered data set's uncertainty (DESIGN.md error model) */
     double fix_white, fix_slant_k, fix_colored; /* m, -, m */
     double compass_white, compass_colored;      /* rad */
+    double fix_tau, compass_tau;                 /* s, time constants of the colored parts */
+    double raw_cross_cov;                        /* 1: the colored parts correlate the two
+                                                    raw observations of a pair; 0: independent */
     double declination;                          /* rad, true = magnetic + this */
     /* [verify] */
     double min_separation;            /* s, between the two paired observations */
@@ -107,6 +110,8 @@ typedef struct {
     double n, e;          /* m, object position */
     double C[3];          /* covariance [nn, ne, ee] (m^2) */
     double psi;           /* rad, heading used */
+    double g[2];          /* m/rad, d(n, e)/d psi: the heading's lever */
+    double hk;            /* heading sigma used / the solution's own (1 unless overridden) */
 } verify_obs_t;
 
 typedef struct {
@@ -145,6 +150,27 @@ void verify_latlon_to_local(double lat0, double lon0, double lat, double lon,
 void verify_local_to_latlon(double lat0, double lon0, double n, double e,
                             double *lat, double *lon);
 
+/* Cross-covariance of the smoothed errors at two pick times (aidnav-smooth
+ * --cross-cov): X[3 i + j] = Cov(error i at a, error j at b), i, j in
+ * (north m, east m, heading rad).  Sorted by (utime_a, utime_b). */
+typedef struct {
+    int64_t utime_a, utime_b;
+    double X[9];
+} verify_xcov_t;
+
+typedef struct {
+    verify_xcov_t *x;
+    size_t n;
+} verify_xcovtab_t;
+
+/* Read the cross-covariance CSV: bad lines reported to `bad` as
+ * "file:line: reason" and counted; 0, or -1 (err) when the file cannot be
+ * read or has no header. */
+int verify_read_xcov(const char *path, verify_xcovtab_t *t, FILE *bad, long *nbad,
+                     char *err, size_t errlen);
+/* The entry for the pair (a, b), NULL when the file has none. */
+const verify_xcov_t *verify_xcov_find(const verify_xcovtab_t *t, int64_t a, int64_t b);
+
 /* ---- verify_geo.c ---- */
 /* Interpolate a series at t: 1, or 0 when t is outside its span. */
 int verify_interp(const verify_series_t *s, int64_t t, verify_rec_t *out);
@@ -156,6 +182,15 @@ int verify_raw_at(const verify_raw_t *raw, const verify_config_t *c, int64_t t,
  * position sigmas, heading sigma times the lever, the pick's noise). */
 void verify_georef(const verify_config_t *c, const verify_pick_t *p, const verify_rec_t *r,
                    double heading_sigma_override, verify_obs_t *o);
+/* Cov(object a, object b) (2x2 [nn, ne, en, ee]) of two georeferenced
+ * observations whose solution errors (north, east, heading) have the
+ * cross-covariance X (3x3, row a, column b): J_a X J_b' with
+ * J = [1 0 g_n; 0 1 g_e], the heading rows and columns scaled by hk.  The
+ * picks' own noises are independent. */
+void verify_obs_crosscov(const verify_obs_t *a, const verify_obs_t *b, const double X[9], double out[4]);
+/* The raw solution's cross-covariance at two times dt apart (s): the
+ * colored fix and compass errors, first-order Markov ([raw] model). */
+void verify_raw_xcov(const verify_config_t *c, double dt, double X[9]);
 
 
 /* ---- verify_table3.c ---- */

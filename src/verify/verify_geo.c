@@ -14,6 +14,9 @@
  *         s_y^2 = (slant^2 s_r^2 + alt^2 s_alt^2) / y^2   (dy = (r dr - h dh)/y)
  * (Jalving & Gade: position and heading are the main contributors; the
  * paper's Section VI computes its theoretical values from these.)
+ * Two observations of one object: Cov(x_a, x_b) = J_a X J_b' with the
+ * solution's error cross-covariance X (verify_obs_crosscov), so the offset
+ * x_b - x_a has C_a + C_b - J_a X J_b' - (J_a X J_b')'.
  */
 #include "verify.h"
 
@@ -115,7 +118,36 @@ void verify_georef(const verify_config_t *c, const verify_pick_t *p, const verif
     double sy2 = y > 1e-6 ? (p->slant * p->slant * c->range_sigma * c->range_sigma +
                              p->altitude * p->altitude * c->altitude_sigma * c->altitude_sigma) / (y * y)
                           : c->range_sigma * c->range_sigma;
+    o->g[0] = gn;
+    o->g[1] = ge;
+    o->hk = spsi == r->spsi ? 1.0 : r->spsi > 0 ? spsi / r->spsi : 0.0;
     o->C[0] = r->sn * r->sn + s2 * gn * gn + cs * cs * sa2 + sn * sn * sy2;
     o->C[1] = s2 * gn * ge + cs * sn * (sa2 - sy2);
     o->C[2] = r->se * r->se + s2 * ge * ge + sn * sn * sa2 + cs * cs * sy2;
+}
+
+void verify_obs_crosscov(const verify_obs_t *a, const verify_obs_t *b, const double X[9], double out[4])
+{
+    /* J_a X J_b', J = [1 0 k g_n; 0 1 k g_e] */
+    double ja[2][3] = {{1, 0, a->hk * a->g[0]}, {0, 1, a->hk * a->g[1]}};
+    double jb[2][3] = {{1, 0, b->hk * b->g[0]}, {0, 1, b->hk * b->g[1]}};
+    for (int i = 0; i < 2; i++)
+        for (int j = 0; j < 2; j++) {
+            double s = 0;
+            for (int k = 0; k < 3; k++)
+                for (int l = 0; l < 3; l++) s += ja[i][k] * X[3 * k + l] * jb[j][l];
+            out[2 * i + j] = s;
+        }
+}
+
+void verify_raw_xcov(const verify_config_t *c, double dt, double X[9])
+{
+    for (int i = 0; i < 9; i++) X[i] = 0.0;
+    if (!(c->raw_cross_cov > 0)) return;
+    dt = fabs(dt);
+    /* E[c(t) c(t + dt)] = s^2 exp(-dt / T); the white parts are independent */
+    double rf = c->fix_tau > 0 ? exp(-dt / c->fix_tau) : 0.0;
+    double rc = c->compass_tau > 0 ? exp(-dt / c->compass_tau) : 0.0;
+    X[0] = X[4] = c->fix_colored * c->fix_colored * rf;
+    X[8] = c->compass_colored * c->compass_colored * rc;
 }

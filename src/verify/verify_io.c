@@ -71,6 +71,8 @@ void verify_config_default(verify_config_t *c)
     c->resolution = 0.2;
     c->fix_white = 1.0; c->fix_slant_k = 0.006; c->fix_colored = 1.5;
     c->compass_white = 1.0 * DEG; c->compass_colored = 2.0 * DEG;
+    c->fix_tau = 600.0; c->compass_tau = 1200.0;
+    c->raw_cross_cov = 1.0;
     c->declination = 0.0;
     c->min_separation = 1800.0;
     c->heading_sigma = 0.0;
@@ -106,6 +108,9 @@ static const key_t_ keys[] = {
     {"raw", "fix_colored_m", OFF(fix_colored), 1.0, 0, 1000, "fix colored sigma per axis"},
     {"raw", "compass_white_deg", OFF(compass_white), DEG, 0, 90, "compass white sigma"},
     {"raw", "compass_colored_deg", OFF(compass_colored), DEG, 0, 90, "compass colored sigma"},
+    {"raw", "fix_tau_s", OFF(fix_tau), 1.0, 0, 1e7, "time constant of the colored fix error (first-order Markov)"},
+    {"raw", "compass_tau_s", OFF(compass_tau), 1.0, 0, 1e7, "time constant of the colored compass error"},
+    {"raw", "cross_cov", OFF(raw_cross_cov), 1.0, 0, 1, "1: a pair's two raw observations correlate through the colored errors; 0: independent (the paper)"},
     {"raw", "declination_deg", OFF(declination), DEG, -180, 180, "true = magnetic + declination (east positive)"},
     {"verify", "min_separation_s", OFF(min_separation), 1.0, 0, 1e7, "paired observations at least this far apart"},
     {"verify", "heading_sigma_deg", OFF(heading_sigma), DEG, 0, 90, "> 0: heading sigma of filtered/smoothed (the paper: 0.8)"},
@@ -553,6 +558,116 @@ fail:
     free(line);
     free(p);
     return -1;
+}
+
+/* ------------------------------------------------------ cross-covariance */
+static const char *xcov_cols[] = {"utime_a", "utime_b", "c_nn", "c_ne", "c_npsi", "c_en", "c_ee",
+                                  "c_epsi", "c_psin", "c_psie", "c_psipsi"};
+#define NXCOL (sizeof xcov_cols / sizeof xcov_cols[0])
+
+static int cmp_xcov(const void *a, const void *b)
+{
+    const verify_xcov_t *x = a, *y = b;
+    if (x->utime_a != y->utime_a) return (x->utime_a > y->utime_a) - (x->utime_a < y->utime_a);
+    return (x->utime_b > y->utime_b) - (x->utime_b < y->utime_b);
+}
+
+int verify_read_xcov(const char *path, verify_xcovtab_t *t, FILE *bad, long *nbad, char *err, size_t errlen)
+{
+    FILE *f = fopen(path, "r");
+    char *line = NULL;
+    size_t cap = 0, capx = 0;
+    int lineno = 0, col[NXCOL];
+    t->x = NULL;
+    t->n = 0;
+    *nbad = 0;
+    if (!f) {
+        snprintf(err, errlen, "%s: cannot open: %s", path, strerror(errno));
+        return -1;
+    }
+    for (;;) {
+        if (!getline_(&line, &cap, f)) {
+            snprintf(err, errlen, "%s: no header (want aidnav-smooth --cross-cov's: utime_a,utime_b,c_nn,...)",
+                     path);
+            goto fail;
+        }
+        lineno++;
+        if (line[0] && line[0] != '#') break;
+    }
+    {
+        char *fl[64];
+        int n = split_csv(line, fl, 63);
+        for (size_t k = 0; k < NXCOL; k++) {
+            col[k] = -1;
+            for (int i = 0; i < n && i < 63; i++)
+                if (!strcmp(fl[i], xcov_cols[k])) col[k] = i;
+            if (col[k] < 0) {
+                snprintf(err, errlen, "%s:%d: header has no column %s (not aidnav-smooth --cross-cov output?)",
+                         path, lineno, xcov_cols[k]);
+                goto fail;
+            }
+        }
+    }
+    int maxcol = 0;
+    for (size_t k = 0; k < NXCOL; k++) if (col[k] > maxcol) maxcol = col[k];
+    while (getline_(&line, &cap, f)) {
+        lineno++;
+        char *fl[64];
+        const char *why = NULL;
+        char whybuf[200];
+        if (!line[0] || line[0] == '#') continue;
+        int n = split_csv(line, fl, 63);
+        verify_xcov_t q;
+        if (n <= maxcol) {
+            snprintf(whybuf, sizeof whybuf, "%d fields, want at least %d", n, maxcol + 1);
+            why = whybuf;
+        } else if (parse_i64(fl[col[0]], &q.utime_a) || parse_i64(fl[col[1]], &q.utime_b)) {
+            why = "utime_a or utime_b is not an integer (us)";
+        } else if (q.utime_b < q.utime_a) {
+            why = "utime_b before utime_a";
+        } else {
+            for (size_t k = 2; k < NXCOL && !why; k++)
+                if (parse_double(fl[col[k]], &q.X[k - 2])) {
+                    snprintf(whybuf, sizeof whybuf, "%s is not a finite number", xcov_cols[k]);
+                    why = whybuf;
+                }
+        }
+        if (why) {
+            fprintf(bad, "%s:%d: %s\n", path, lineno, why);
+            (*nbad)++;
+            continue;
+        }
+        if (t->n == capx) {
+            capx = capx ? 2 * capx : 1024;
+            verify_xcov_t *xx = realloc(t->x, capx * sizeof *xx);
+            if (!xx) { snprintf(err, errlen, "%s: out of memory", path); goto fail; }
+            t->x = xx;
+        }
+        t->x[t->n++] = q;
+    }
+    if (ferror(f)) {
+        snprintf(err, errlen, "%s: read error", path);
+        goto fail;
+    }
+    fclose(f);
+    free(line);
+    qsort(t->x, t->n, sizeof *t->x, cmp_xcov);
+    return 0;
+fail:
+    fclose(f);
+    free(line);
+    free(t->x);
+    t->x = NULL;
+    t->n = 0;
+    return -1;
+}
+
+const verify_xcov_t *verify_xcov_find(const verify_xcovtab_t *t, int64_t a, int64_t b)
+{
+    verify_xcov_t key;
+    key.utime_a = a;
+    key.utime_b = b;
+    return t->n ? bsearch(&key, t->x, t->n, sizeof *t->x, cmp_xcov) : NULL;
 }
 
 long verify_read_truth(const char *path, double lat0, double lon0, verify_truth_t **out,

@@ -2,9 +2,13 @@
  * verify_report.c — Table 3 statistics and the reports.
  *
  * Per paired object and solution: offset d = x_b - x_a (north, east), its
- * theoretical covariance S = C_a + C_b (the two observations' errors
- * independent: 30 min apart is several correlation times of the fix and
- * compass errors), 1 sigma per axis sqrt(S_nn), sqrt(S_ee).  As the paper:
+ * theoretical covariance S = C_a + C_b - X - X' with X = Cov(x_a, x_b) =
+ * J_a Cov(e_a, e_b) J_b' from the solution errors' cross-covariance
+ * (verify_pair_cov): raw, the colored fix and compass errors of the [raw]
+ * model (exp(-dt/T)); smoothed, aidnav-smooth --cross-cov's rows (the RTS
+ * cross-covariance G_a...G_{b-1} P_s(b)); filtered, independent (the
+ * paper's assumption throughout: X = 0), 1 sigma per axis sqrt(S_nn),
+ * sqrt(S_ee).  As the paper:
  * an offset below the resolution r is written "< r" and averaged as r/2;
  * an axis offset is "inside" when |d| <= its sigma (68.27 % expected for a
  * normal error); the binomial 95 % band of that count for 2 x pairs axes.
@@ -56,6 +60,39 @@ static const verify_truth_t *truth_of(const verify_report_t *R, const verify_obj
     return best;
 }
 
+int verify_pair_cov(const verify_report_t *R, int s, const verify_object_t *b, double C[3], int *src)
+{
+    const verify_pickobs_t *pa = &R->po[b->pair_a], *pb = &R->po[b->pair_b];
+    const verify_obs_t *A = &pa->obs[s], *B = &pb->obs[s];
+    int dummy;
+    if (!src) src = &dummy;
+    *src = 0;
+    if (!A->ok || !B->ok) return -1;
+    C[0] = A->C[0] + B->C[0];
+    C[1] = A->C[1] + B->C[1];
+    C[2] = A->C[2] + B->C[2];
+    double X9[9];
+    const double *X = NULL;
+    if (s == SOL_RAW && R->cfg->raw_cross_cov > 0) {
+        verify_raw_xcov(R->cfg, (double)(pb->pick.utime - pa->pick.utime) * 1e-6, X9);
+        X = X9;
+    } else if (s == SOL_SMOOTHED && R->xcov) {
+        const verify_xcov_t *x = verify_xcov_find(R->xcov, pa->pick.utime, pb->pick.utime);
+        if (!x) { *src = -2; return 0; }
+        X = x->X;
+    }
+    if (!X) return 0;
+    double J[4];
+    verify_obs_crosscov(A, B, X, J);
+    double D[3] = {C[0] - 2 * J[0], C[1] - J[1] - J[2], C[2] - 2 * J[3]};
+    if (!(D[0] > 0 && D[2] > 0 && D[0] * D[2] - D[1] * D[1] > 0)) { *src = -1; return 0; }
+    C[0] = D[0];
+    C[1] = D[1];
+    C[2] = D[2];
+    *src = 1;
+    return 0;
+}
+
 void verify_report_compute(verify_report_t *R)
 {
     double r = R->cfg->resolution;
@@ -67,11 +104,15 @@ void verify_report_compute(verify_report_t *R)
             const verify_object_t *b = &R->obj[o];
             if (b->pair_a < 0) continue;
             const verify_obs_t *A = &R->po[b->pair_a].obs[s], *B = &R->po[b->pair_b].obs[s];
-            if (!A->ok || !B->ok) continue;
+            double C[3];
+            int src;
+            if (verify_pair_cov(R, s, b, C, &src)) continue;
             double dn = B->n - A->n, de = B->e - A->e;
-            double C[3] = {A->C[0] + B->C[0], A->C[1] + B->C[1], A->C[2] + B->C[2]};
             double sn = sqrt(C[0]), se = sqrt(C[2]);
             S->npairs++;
+            S->xcov_used += src == 1;
+            S->xcov_not_pd += src == -1;
+            S->xcov_missing += src == -2;
             S->avg_n += fabs(dn) < r ? r / 2 : fabs(dn);
             S->avg_e += fabs(de) < r ? r / 2 : fabs(de);
             S->avg_sig_n += sn;
@@ -150,13 +191,14 @@ static void table(const verify_report_t *R, FILE *f, int md, int sol_b)
         for (int k = 0; k < 2; k++) {
             int s = k == 0 ? SOL_RAW : sol_b;
             const verify_obs_t *A = &R->po[b->pair_a].obs[s], *B = &R->po[b->pair_b].obs[s];
-            if (!A->ok || !B->ok) {
+            double C[3];
+            if (verify_pair_cov(R, s, b, C, NULL)) {
                 snprintf(c[2 * k], sizeof c[0], "-");
                 snprintf(c[2 * k + 1], sizeof c[0], "-");
                 sg[2 * k] = sg[2 * k + 1] = NAN;
                 continue;
             }
-            double sn = sqrt(A->C[0] + B->C[0]), se = sqrt(A->C[2] + B->C[2]);
+            double sn = sqrt(C[0]), se = sqrt(C[2]);
             cell(c[2 * k], sizeof c[0], B->n - A->n, sn, r, md);
             cell(c[2 * k + 1], sizeof c[0], B->e - A->e, se, r, md);
             sg[2 * k] = sn;
@@ -190,6 +232,18 @@ static void stat_lines(const verify_report_t *R, FILE *f, const char *pre)
                 S->band_lo, S->band_hi, S->within >= S->band_lo && S->within <= S->band_hi ? "inside" : "OUTSIDE",
                 S->mag_within, S->npairs, S->mag_expected, S->rms_n / S->rms_sig_n, S->rms_e / S->rms_sig_e,
                 S->nrms);
+    }
+    for (int s = 0; s < SOL_N; s++) {
+        const verify_solstats_t *S = &R->st[s];
+        if (!S->npairs) continue;
+        if (S->xcov_used || S->xcov_missing || S->xcov_not_pd)
+            fprintf(f, "%s%-8s offset sigma with the two observations' cross-covariance (%s): %d of %d pairs"
+                    "%s%s\n", pre, verify_sol_name[s], s == SOL_RAW ? "[raw] Markov model" : "--cross-cov",
+                    S->xcov_used, S->npairs, S->xcov_missing ? " (the rest: no row, independent)" : "",
+                    S->xcov_not_pd ? "; some cross terms not positive definite: taken as independent" : "");
+        else
+            fprintf(f, "%s%-8s offset sigma: the two observations taken as independent\n", pre,
+                    verify_sol_name[s]);
     }
     for (int s = 0; s < SOL_N; s++) {
         const verify_solstats_t *S = &R->st[s];
@@ -276,6 +330,11 @@ static int write_json(const verify_report_t *R, FILE *f)
     fprintf(f, " \"min_separation_s\": %g,\n \"resolution_m\": %g,\n \"heading_sigma_override_deg\": %g,\n",
             R->cfg->min_separation, r, R->cfg->heading_sigma / DEG);
     fprintf(f, " \"best_solution\": \"%s\",\n", verify_sol_name[R->best_sol]);
+    fprintf(f, " \"cross_covariance\": {\"raw\": \"%s\", \"filtered\": \"independent\", \"smoothed\": ",
+            R->cfg->raw_cross_cov > 0 ? "markov" : "independent");
+    if (R->xcov) fprintf(f, "{\"file\": \"%s\", \"rows\": %zu, \"bad_lines\": %ld}},\n", js(R->xcov_path), R->xcov->n,
+                         R->xcov_bad);
+    else fprintf(f, "\"independent\"},\n");
     fprintf(f, " \"input\": {\"picks_georeferenced\": %zu, \"bad_lines\": %ld, \"outside_navigation\": %ld, "
             "\"without_raw\": %ld, \"in_turns\": %ld, \"fixes\": %zu, \"headings\": %zu, \"filtered\": %zu, "
             "\"smoothed\": %zu, \"nav_bad_spans\": %llu, \"nav_undecodable\": %llu, \"mission_bad_spans\": %llu, "
@@ -331,20 +390,24 @@ static int write_json(const verify_report_t *R, FILE *f)
                 cos(A->obs[R->best_sol].psi - B->obs[R->best_sol].psi) < 0 ? "true" : "false");
         for (int s = 0; s < SOL_N; s++) {
             const verify_obs_t *a = &A->obs[s], *bb = &B->obs[s];
-            if (!a->ok || !bb->ok) {
+            double C[3];
+            int src;
+            if (verify_pair_cov(R, s, b, C, &src)) {
                 fprintf(f, ",\n    \"%s\": null", verify_sol_name[s]);
                 continue;
             }
             double dn = bb->n - a->n, de = bb->e - a->e;
-            double C[3] = {a->C[0] + bb->C[0], a->C[1] + bb->C[1], a->C[2] + bb->C[2]};
             double sn = sqrt(C[0]), se = sqrt(C[2]), R2 = sqrt(C[0] + C[2]);
             fprintf(f, ",\n    \"%s\": {\"offset_north_m\": %.4f, \"offset_east_m\": %.4f, \"sigma_north_m\": %.4f, "
                     "\"sigma_east_m\": %.4f, \"cov_m2\": [%.6g, %.6g, %.6g], \"below_resolution_north\": %s, "
                     "\"below_resolution_east\": %s, \"exceeds_north\": %s, \"exceeds_east\": %s, "
-                    "\"magnitude_m\": %.4f, \"radius_m\": %.4f, \"p_within_radius\": %.12f}",
+                    "\"magnitude_m\": %.4f, \"radius_m\": %.4f, \"p_within_radius\": %.12f, "
+                    "\"cross_cov\": \"%s\"}",
                     verify_sol_name[s], dn, de, sn, se, C[0], C[1], C[2], fabs(dn) < r ? "true" : "false",
                     fabs(de) < r ? "true" : "false", fabs(dn) > sn ? "true" : "false",
-                    fabs(de) > se ? "true" : "false", hypot(dn, de), R2, verify_p_within_radius(C, R2));
+                    fabs(de) > se ? "true" : "false", hypot(dn, de), R2, verify_p_within_radius(C, R2),
+                    src == 1 ? "applied" : src == -1 ? "not positive definite: independent"
+                    : src == -2 ? "no row: independent" : "independent");
         }
         fprintf(f, "}}%s\n", o + 1 < R->nobj ? "," : "");
     }
@@ -356,11 +419,13 @@ static int write_json(const verify_report_t *R, FILE *f)
                 "\"axis_offsets\": %d, \"expected_fraction\": %.6f, \"binomial95\": [%d, %d], "
                 "\"within_band\": %s, \"magnitude_within\": %d, \"magnitude_expected\": %.4f, "
                 "\"rms_offset_north_m\": %.4f, \"rms_offset_east_m\": %.4f, \"rms_sigma_north_m\": %.4f, "
-                "\"rms_sigma_east_m\": %.4f, \"normalized_rms\": %.4f",
+                "\"rms_sigma_east_m\": %.4f, \"normalized_rms\": %.4f, \"cross_cov_pairs\": %d, "
+                "\"cross_cov_missing\": %d, \"cross_cov_not_pd\": %d",
                 verify_sol_name[s], S->npairs, S->avg_n, S->avg_e, S->avg_sig_n, S->avg_sig_e, S->within, S->axes,
                 S->p_axis, S->band_lo, S->band_hi,
                 S->npairs && S->within >= S->band_lo && S->within <= S->band_hi ? "true" : "false", S->mag_within,
-                S->mag_expected, S->rms_n, S->rms_e, S->rms_sig_n, S->rms_sig_e, S->nrms);
+                S->mag_expected, S->rms_n, S->rms_e, S->rms_sig_n, S->rms_sig_e, S->nrms, S->xcov_used,
+                S->xcov_missing, S->xcov_not_pd);
         if (S->ntruth)
             fprintf(f, ", \"truth\": {\"observations\": %d, \"rms_north_m\": %.4f, \"rms_east_m\": %.4f, "
                     "\"predicted_north_m\": %.4f, \"predicted_east_m\": %.4f}", S->ntruth, S->truth_rms_n,

@@ -20,6 +20,10 @@ typedef struct {
     double mag_expected;          /* sum of the exact probabilities */
     double rms_n, rms_e, rms_sig_n, rms_sig_e;
     double nrms;                  /* sqrt(mean((d / sigma)^2)) over both axes */
+    int xcov_used;                /* pairs whose offset covariance has the cross terms */
+    int xcov_missing;             /* smoothed pairs without a row in the --cross-cov file */
+    int xcov_not_pd;              /* pairs whose cross terms left no positive definite
+                                     covariance: taken as independent, counted */
     /* truth */
     int ntruth;
     double truth_rms_n, truth_rms_e, truth_pred_n, truth_pred_e;
@@ -38,6 +42,9 @@ typedef struct {
     verify_assoc_stats_t assoc;
     verify_truth_t *truth; long ntruth, truth_bad;
     verify_cover_t *cv;
+    const verify_xcovtab_t *xcov; /* aidnav-smooth --cross-cov rows, NULL: none given */
+    const char *xcov_path;
+    long xcov_bad;                /* bad lines of that file */
     int coverage_done;
     double coverage_s;            /* wall time of overlap + raster + GeoJSON */
     double cpu_build_s, cpu_overlap_s, cpu_raster_s, cpu_coverage_s; /* CPU time (process) */
@@ -46,6 +53,13 @@ typedef struct {
 } verify_report_t;
 
 void verify_report_compute(verify_report_t *R);
+/* The offset covariance [nn, ne, ee] of object b's pair with solution s,
+ * with the cross terms where known (raw: the [raw] Markov model; smoothed:
+ * the --cross-cov rows; filtered: independent).  *src (may be NULL):
+ * 0 independent, 1 cross terms applied, -1 the cross terms were not
+ * positive definite and are dropped, -2 smoothed pair without a row.
+ * Returns 0, or -1 when the solution misses either observation. */
+int verify_pair_cov(const verify_report_t *R, int s, const verify_object_t *b, double C[3], int *src);
 int verify_report_write(const verify_report_t *R, const char *dir);
 void verify_report_print(const verify_report_t *R, FILE *f);
 void verify_report_summary(const verify_report_t *R, FILE *f);

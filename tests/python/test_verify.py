@@ -287,6 +287,97 @@ def test_p_within_radius_limits(tmp_path):
     assert j["objects"][0]["pair"]["smoothed"]["p_within_radius"] == pytest.approx(0.682689492, abs=1e-6)
 
 
+def test_offset_sigma_with_cross_covariances_matches_the_closed_form(tmp_path):
+    """The pair's offset covariance C_a + C_b - X - X', X = J_a Cov(e_a, e_b) J_b':
+    smoothed from a --cross-cov file, raw from the [raw] Markov model
+    (exp(-dt/T) of the colored parts), filtered independent; the file's bad
+    lines reported file:line and the run exits 3; a file matching no pair is
+    said and exits 3."""
+    psi, sn, se, spsi = math.radians(30.0), 0.7, 0.4, math.radians(0.3)
+    nav, mission = tmp_path / "nav.lcmlog", tmp_path / "mission.lcmlog"
+    _write_nav(nav, _straight_nav(tmp_path, psi, 4000, sn, se, spsi))
+    a, f = 6378137.0, 1 / 298.257223563
+    e2 = f * (2 - f)
+    s_ = math.sin(math.radians(LAT0))
+    w = math.sqrt(1 - e2 * s_ * s_)
+    rm, rn = a * (1 - e2) / w ** 3, a / w
+    fixes, heads = [], []
+    for k in range(4000):
+        n, e = 2.0 * k * math.cos(psi), 2.0 * k * math.sin(psi)
+        fixes.append((T0 + k * 1_000_000, LAT0 + math.degrees(n / rm),
+                      LON0 + math.degrees(e / (rn * math.cos(math.radians(LAT0))))))
+        heads.append((T0 + k * 1_000_000, psi))
+    _write_nav(mission, [], fixes, heads)
+    ta, tb = T0 + 1000 * 1_000_000, T0 + 3100 * 1_000_000     # on records: no interpolation
+    picks = tmp_path / "picks.csv"
+    picks.write_text("object_id,utime,side,slant_range_m,altitude_m,along_m\n"
+                     f"A,{ta},starboard,80,30,0\nA,{tb},starboard,60,30,0\n")
+    X = np.array([[0.21, 0.05, 0.002], [0.03, 0.09, -0.001], [0.004, 0.001, 3e-5]])
+    xcov = tmp_path / "xcov.csv"
+    header = ("# aidnav-smooth cross-covariance (test)\n"
+              "utime_a,utime_b,epoch_utime_a,epoch_utime_b,c_nn,c_ne,c_npsi,c_en,c_ee,c_epsi,c_psin,c_psie,c_psipsi\n")
+    xcov.write_text(header + f"{ta},{tb},{ta},{tb}," + ",".join(f"{v:.17g}" for v in X.ravel()) + "\n"
+                    + f"{ta},{tb + 1},{ta},{tb},1,2,3,4,5,6,7,8,9\n")      # another pair: ignored
+    out = tmp_path / "out"
+    out.mkdir()
+    p = run("aidnav-verify", nav, mission, "--picks", picks, "--out", out, "--cross-cov", xcov, "--no-coverage")
+    j = json.loads((out / "table3.json").read_text())
+    assert j["cross_covariance"]["raw"] == "markov" and j["cross_covariance"]["smoothed"]["rows"] == 2
+    obs, pair = j["objects"][0]["observations"], j["objects"][0]["pair"]
+
+    def J(o, sol):
+        # g = d(object)/d psi = (-(de), dn), (dn, de) = object - vehicle position
+        t = (o["utime"] - T0) * 1e-6
+        dn, de = o[sol]["north_m"] - 2.0 * t * math.cos(psi), o[sol]["east_m"] - 2.0 * t * math.sin(psi)
+        return np.array([[1.0, 0.0, -de], [0.0, 1.0, dn]])
+
+    def cov(o, sol):
+        c = o[sol]["cov_m2"]
+        return np.array([[c[0], c[1]], [c[1], c[2]]])
+
+    for sol, Xs in (("smoothed", X), ("filtered", np.zeros((3, 3))),
+                    ("raw", np.diag([1.5 ** 2 * math.exp(-2100 / 600)] * 2
+                                    + [math.radians(2.0) ** 2 * math.exp(-2100 / 1200)]))):
+        Ja, Jb = J(obs[0], sol), J(obs[1], sol)
+        Xo = Ja @ Xs @ Jb.T
+        S = cov(obs[0], sol) + cov(obs[1], sol) - Xo - Xo.T
+        assert pair[sol]["cov_m2"] == pytest.approx([S[0, 0], S[0, 1], S[1, 1]], rel=1e-5), sol
+        assert pair[sol]["sigma_north_m"] == pytest.approx(math.sqrt(S[0, 0]), rel=1e-4)
+        assert pair[sol]["cross_cov"] == ("independent" if sol == "filtered" else "applied")
+    assert "smoothed offset sigma with the two observations' cross-covariance (--cross-cov): 1 of 1" in p.stdout
+    # raw independent on request: the plain sum
+    cfg = tmp_path / "c.ini"
+    cfg.write_text("[raw]\ncross_cov = 0\n")
+    run("aidnav-verify", nav, mission, "--picks", picks, "--out", out, "--config", cfg, "--no-coverage", "--quiet")
+    j = json.loads((out / "table3.json").read_text())
+    S = cov(obs[0], "raw") + cov(obs[1], "raw")
+    assert j["objects"][0]["pair"]["raw"]["cov_m2"] == pytest.approx([S[0, 0], S[0, 1], S[1, 1]], rel=1e-5)
+    # bad lines: file:line, counted, exit 3; the good row still used
+    xcov.write_text(header + f"{ta},{tb},{ta},{tb}," + ",".join(f"{v:.17g}" for v in X.ravel()) + "\n"
+                    + f"{ta},x,{ta},{tb},1,2,3,4,5,6,7,8,9\n" + f"{tb},{ta},1,2,1,2,3,4,5,6,7,8,9\n"
+                    + f"{ta},{tb},1,2,1,2,3,4,5,6,7,8,nan\n")
+    p = run("aidnav-verify", nav, mission, "--picks", picks, "--out", out, "--cross-cov", xcov, "--no-coverage",
+            check=False)
+    assert p.returncode == 3, p.stderr
+    assert f"{xcov}:4: utime_a or utime_b is not an integer" in p.stderr
+    assert f"{xcov}:5: utime_b before utime_a" in p.stderr
+    assert f"{xcov}:6: c_psipsi is not a finite number" in p.stderr
+    assert json.loads((out / "table3.json").read_text())["objects"][0]["pair"]["smoothed"]["cross_cov"] == "applied"
+    # a file for other picks: said, exit 3, sigmas independent
+    xcov.write_text(header + f"{ta + 5},{tb},{ta},{tb},1,0,0,0,1,0,0,0,1\n")
+    p = run("aidnav-verify", nav, mission, "--picks", picks, "--out", out, "--cross-cov", xcov, "--no-coverage",
+            check=False)
+    assert p.returncode == 3 and "none of the 1 smoothed pairs has a row" in p.stderr
+    pr = json.loads((out / "table3.json").read_text())["objects"][0]["pair"]["smoothed"]
+    assert pr["cross_cov"] == "no row: independent"
+    S = cov(obs[0], "smoothed") + cov(obs[1], "smoothed")
+    assert pr["cov_m2"] == pytest.approx([S[0, 0], S[0, 1], S[1, 1]], rel=1e-5)
+    # not a cross-covariance file at all: a clear error
+    xcov.write_text("a,b\n1,2\n")
+    p = run("aidnav-verify", nav, mission, "--picks", picks, "--out", out, "--cross-cov", xcov, check=False)
+    assert p.returncode == 1 and "header has no column utime_a" in p.stderr
+
+
 # --------------------------------------------------------------------------
 # a short simulated survey: picks, association, bad input
 # --------------------------------------------------------------------------
@@ -404,12 +495,20 @@ def survey7(tmp_path_factory):
     d = tmp_path_factory.mktemp("survey7")
     run("aidnav-sim", "--scenario", "survey", "--duration", "14400", "--objects", "30", "--seed", "7", "--quiet",
         "-o", d / "m.lcmlog", "--picks", d / "picks.csv", "--objects-truth", d / "truth.csv")
-    run("aidnav-smooth", d / "m.lcmlog", "-o", d / "nav.lcmlog", "--quiet")
+    run("aidnav-smooth", d / "m.lcmlog", "-o", d / "nav.lcmlog", "--quiet", "--picks", d / "picks.csv",
+        "--cross-cov", d / "xcov.csv")
     out = d / "out"
     out.mkdir()
     p = run("aidnav-verify", d / "nav.lcmlog", d / "m.lcmlog", "--picks", d / "picks.csv",
-            "--objects-truth", d / "truth.csv", "--out", out)
+            "--objects-truth", d / "truth.csv", "--out", out, "--cross-cov", d / "xcov.csv")
     return d, out, p.stdout, json.loads((out / "table3.json").read_text())
+
+
+def test_survey7_every_smoothed_pair_has_its_cross_covariance(survey7):
+    s = survey7[3]["summary"]["smoothed"]
+    assert s["pairs"] >= 25 and s["cross_cov_pairs"] == s["pairs"], s
+    assert s["cross_cov_missing"] == 0 and s["cross_cov_not_pd"] == 0
+    assert "smoothed offset sigma with the two observations' cross-covariance" in survey7[2]
 
 
 def test_survey7_prints_table3(survey7):
@@ -556,3 +655,40 @@ def test_object_ids_with_quotes_and_backslashes_stay_valid_json(tmp_path):
     run("aidnav-verify", nav, nav, "--picks", picks, "--out", out, "--quiet", "--no-coverage", check=False)
     j = json.loads((out / "table3.json").read_text())
     assert j["objects"][0]["id"] == name.strip()
+
+
+# --------------------------------------------------------------------------
+# over 20 seeds (issue 12): the smoothed within-1-sigma fraction
+# --------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def mc20(tmp_path_factory):
+    d = tmp_path_factory.mktemp("mc20")
+    run("aidnav-verify-montecarlo", "--runs", "20", "--jobs", str(min(4, os.cpu_count() or 1)), "--out", d,
+        "--quiet", timeout=3600)
+    return json.loads((d / "verify-montecarlo.json").read_text()), (d / "verify-montecarlo.md").read_text()
+
+
+def test_20_seeds_smoothed_within_1sigma_fraction_within_0_05_of_0_68(mc20):
+    """Issue 12: over 20 seeds of the 4-h 30-object survey the smoothed per-axis
+    within-1-sigma fraction is within 0.05 of 0.6827 (with the smoothed errors'
+    cross-covariance from aidnav-smooth --cross-cov; independent errors gave 0.747)."""
+    j, md = mc20
+    P = j["pooled"]
+    sm = P["smoothed"]
+    assert j["smoothed_cross_covariance"] and sm["runs"] == 20
+    assert sm["cross_cov_pairs"] == sm["axis_offsets"] // 2 and sm["cross_cov_missing"] == 0
+    assert abs(sm["within_fraction"] - 0.682689492) <= 0.05, sm
+    assert P["claims"][0]["ok"] and ": yes" in md
+    # the tool's pooling is the runs' own sums
+    assert sm["within_1sigma"] == sum(r["smoothed"]["within_1sigma"] for r in j["per_run"])
+    assert [r["seed"] for r in j["per_run"]] == list(range(1, 21))
+
+
+def test_20_seeds_rms_offsets_match_their_sigmas_pooled(mc20):
+    """Pooled over 20 seeds, RMS offset / RMS sigma of raw and smoothed within
+    0.85-1.15 (seed 7 alone: 0.75-1.33 above; 20 seeds of ~55 axis offsets
+    shrink the band)."""
+    P = mc20[0]["pooled"]
+    for sol in ("raw", "smoothed"):
+        assert 0.85 <= P[sol]["rms_ratio"] <= 1.15, (sol, P[sol])
+    assert P["improvement_min"] >= 2.0
