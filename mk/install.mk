@@ -35,7 +35,7 @@ CORE_PUBLIC_HDRS := lib/aidnav.h lib/lkf.h lib/nav7.h lib/aidnav_store_mem.h lib
 SO_NAME  := libaidnav.so.$(AIDNAV_SOVERSION)
 SO_FILE  := libaidnav.so.$(AIDNAV_VERSION)
 PIC_OBJS := $(patsubst lib/%.c,$(BUILD)/core-pic/%.o,$(CORE_SRCS))
-INSTALL_TOOLS := aidnav-smooth aidnav-navd
+INSTALL_TOOLS := aidnav-smooth aidnav-navd aidnav-verify
 PYTHON3     ?= python3
 ifdef VIRTUAL_ENV
 PY_VENV     ?= $(VIRTUAL_ENV)
@@ -44,7 +44,7 @@ else
 PY_VENV     ?= $(PREFIX)/lib/aidnav/venv
 PY_VENV_OWN := yes
 endif
-PY_SCRIPTS  := $(shell sed -n 's/^\(aidnav-[a-z0-9]*\)[[:space:]]*=[[:space:]]*"[A-Za-z0-9_.]*:run"/\1/p' pyproject.toml)
+PY_SCRIPTS  := $(shell sed -n 's/^\(aidnav-[a-z0-9-]*\)[[:space:]]*=[[:space:]]*"[A-Za-z0-9_.]*:run"/\1/p' pyproject.toml)
 # The wheel carries the binding's extension (aidnav._core, src/binding/):
 # its name has this Python's platform tag, so the rule's target is a stamp.
 PY_WHEEL    := $(BUILD)/wheel/.built
@@ -132,7 +132,7 @@ endif
 # The test: install into a temporary DESTDIR, build a program against it
 # with pkg-config only, run it (static and shared), run the installed tools.
 .PHONY: test-install
-test-install: $(BUILD)/bin/aidnav-smooth $(BUILD)/bin/aidnav-navd $(LCMGEN_STAMP) $(PY_WHEEL)
+test-install: $(addprefix $(BUILD)/bin/,$(INSTALL_TOOLS)) $(LCMGEN_STAMP) $(PY_WHEEL)
 	@mkdir -p $(RESULTS)
 	PYTHONPATH="$(PYTHONPATH_TOOLS):$(CURDIR)/tests/python" \
 	AIDNAV_ROOT="$(CURDIR)" \

@@ -64,7 +64,7 @@ def sh(args, **kw):
 
 
 VENV = "lib/aidnav/venv"
-PY_SCRIPTS = re.findall(r'^(aidnav-[a-z0-9]+)\s*=\s*"[\w.]+:run"', (ROOT / "pyproject.toml").read_text(), re.M)
+PY_SCRIPTS = re.findall(r'^(aidnav-[a-z0-9-]+)\s*=\s*"[\w.]+:run"', (ROOT / "pyproject.toml").read_text(), re.M)
 
 
 def clean_env(**extra):
@@ -92,8 +92,9 @@ def test_the_tree_is_what_a_c_library_installs(staged):
     got = sorted(str(p.relative_to(root)) for p in root.rglob("*")
                  if not p.is_dir() and not str(p.relative_to(root)).startswith(VENV + "/"))
     assert PY_SCRIPTS and "aidnav-sim" in PY_SCRIPTS and "aidnav-report" in PY_SCRIPTS
+    assert "aidnav-verify-figure" in PY_SCRIPTS        # hyphenated names too
     assert got == sorted([
-        "bin/aidnav-navd", "bin/aidnav-smooth", *(f"bin/{s}" for s in PY_SCRIPTS),
+        "bin/aidnav-navd", "bin/aidnav-smooth", "bin/aidnav-verify", *(f"bin/{s}" for s in PY_SCRIPTS),
         "include/aidnav/aidnav.h", "include/aidnav/aidnav_store_file.h",
         "include/aidnav/aidnav_store_mem.h", "include/aidnav/lkf.h", "include/aidnav/nav7.h",
         "lib/libaidnav.a", "lib/libaidnav.so", "lib/libaidnav.so.0", "lib/libaidnav.so.0.2.0",
