@@ -35,7 +35,8 @@ PY_TOOLS += verify-montecarlo
 
 .PHONY: test-verify bench-verify
 test-verify: $(BUILD)/bin/aidnav-verify $(BUILD)/tests/verify-ccdcheck $(BUILD)/bin/aidnav-sim \
-             $(BUILD)/bin/aidnav-smooth $(BUILD)/bin/aidnav-verify-figure $(LCMGEN_STAMP)
+             $(BUILD)/bin/aidnav-smooth $(BUILD)/bin/aidnav-verify-figure $(BUILD)/bin/aidnav-verify-montecarlo \
+             $(LCMGEN_STAMP)
 	@mkdir -p $(RESULTS)
 	PYTHONPATH="$(PYTHONPATH_TOOLS):$(CURDIR)/tests/python" AIDNAV_BIN="$(CURDIR)/$(BUILD)/bin" \
 	AIDNAV_CCDCHECK="$(CURDIR)/$(BUILD)/tests/verify-ccdcheck" \
@@ -49,5 +50,11 @@ bench-verify: $(BUILD)/bin/aidnav-verify $(BUILD)/bin/aidnav-sim $(BUILD)/bin/ai
 	PYTHONPATH="$(PYTHONPATH_TOOLS)" $(PY) tests/python/bench_verify.py --bin $(BUILD)/bin \
 	    --work $(BUILD)/bench/verify-work --out $(BUILD)/bench/verify.json
 BENCHES += bench-verify
+# Table 3 over seeds 1-20 of the 4-h survey (issue 12's 20-seed acceptance; test-verify runs it too).
+.PHONY: verify-montecarlo
+verify-montecarlo: $(BUILD)/bin/aidnav-verify $(BUILD)/bin/aidnav-sim $(BUILD)/bin/aidnav-smooth \
+                   $(BUILD)/bin/aidnav-verify-montecarlo
+	$(BUILD)/bin/aidnav-verify-montecarlo --runs 20 --out $(BUILD)/montecarlo/verify
+HELP_LINES += "make~verify-montecarlo~Table~3~over~20~simulated~surveys~(build/montecarlo/verify)"
 HELP_LINES += "make~test-verify~~~~~aidnav-verify~tests~(libccd~vs~shapely,~association,~bad~input,~survey)"
 HELP_LINES += "make~bench-verify~~~~coverage/overlap~1~h~vs~24~h:~build/bench/verify.json"

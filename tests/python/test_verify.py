@@ -533,11 +533,11 @@ def test_survey7_smoothed_average_offset_at_least_2x_below_raw(survey7):
 
 @pytest.mark.parametrize("sol", [
     pytest.param("raw", marks=pytest.mark.xfail(strict=True, reason=(
-        "seed 7 draws raw offsets small: pooled RMS ratio 0.734 (north 0.81, east 0.69), while the "
-        "per-observation raw errors against truth match the model (fixes 2.5 m, compass 2.16 deg "
-        "measured vs 2.6 m, 2.24 deg modelled); over seeds 1-20 the ratio is 0.73-1.24, mean 1.00 "
-        "(seed 7 the lowest): a fluctuation of this seed, not a model error "
-        "(issue 12's band was set before any run; the lead decides; docs/VERIFY.md)"))),
+        "seed 7 draws raw offsets small: pooled RMS ratio 0.727 (north 0.81, east 0.68; with the [raw] "
+        "Markov cross terms), while its observations' raw errors against truth are 0.90/0.84 of their "
+        "sigmas; over seeds 1-20 the ratio is 0.73-1.23, pooled 0.995 (test_20_seeds_... below), seed 7 "
+        "the lowest: a fluctuation of this seed, not a model error (issue 12's band was set before any "
+        "run; docs/VERIFY.md)"))),
     "smoothed"])
 def test_survey7_rms_offsets_against_their_sigma(survey7, sol):
     """RMS of the observed offsets within 0.75-1.33x their theoretical sigma
