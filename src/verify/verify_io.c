@@ -424,6 +424,23 @@ static int split_csv(char *s, char **f, int max)
     return n;
 }
 
+/* Find the columns `names` in a header line (in place; a UTF-8 BOM
+ * ignored; any order, extra columns ignored): NULL, or the first name the
+ * header lacks. */
+static const char *header_cols(char *line, const char *const *names, int nnames, int *col)
+{
+    char *fl[64];
+    if (line[0] == '\xef' && line[1] == '\xbb' && line[2] == '\xbf') line += 3;
+    int n = split_csv(line, fl, 63);
+    for (int k = 0; k < nnames; k++) {
+        col[k] = -1;
+        for (int i = 0; i < n && i < 63; i++)
+            if (!strcmp(fl[i], names[k])) col[k] = i;
+        if (col[k] < 0) return names[k];
+    }
+    return NULL;
+}
+
 static int parse_double(const char *s, double *v)
 {
     char *end;
@@ -479,18 +496,11 @@ long verify_read_picks(const char *path, verify_pick_t **out, FILE *bad, long *n
         if (line[0] && line[0] != '#') break;
     }
     {
-        char *fl[64];
-        int n = split_csv(line[0] == '\xef' && line[1] == '\xbb' && line[2] == '\xbf' ? line + 3 : line, fl, 63);
-        for (int k = 0; k < 6; k++) {
-            col[k] = -1;
-            for (int i = 0; i < n && i < 63; i++)
-                if (!strcmp(fl[i], pick_cols[k])) col[k] = i;
-            if (col[k] < 0) {
-                snprintf(err, errlen, "%s:%d: header has no column %s (want %s,%s,%s,%s,%s,%s)", path,
-                         lineno, pick_cols[k], pick_cols[0], pick_cols[1], pick_cols[2], pick_cols[3],
-                         pick_cols[4], pick_cols[5]);
-                goto fail;
-            }
+        const char *miss = header_cols(line, pick_cols, 6, col);
+        if (miss) {
+            snprintf(err, errlen, "%s:%d: header has no column %s (want %s,%s,%s,%s,%s,%s)", path, lineno, miss,
+                     pick_cols[0], pick_cols[1], pick_cols[2], pick_cols[3], pick_cols[4], pick_cols[5]);
+            goto fail;
         }
     }
     while (getline_(&line, &cap, f)) {
@@ -595,17 +605,11 @@ int verify_read_xcov(const char *path, verify_xcovtab_t *t, FILE *bad, long *nba
         if (line[0] && line[0] != '#') break;
     }
     {
-        char *fl[64];
-        int n = split_csv(line, fl, 63);
-        for (size_t k = 0; k < NXCOL; k++) {
-            col[k] = -1;
-            for (int i = 0; i < n && i < 63; i++)
-                if (!strcmp(fl[i], xcov_cols[k])) col[k] = i;
-            if (col[k] < 0) {
-                snprintf(err, errlen, "%s:%d: header has no column %s (not aidnav-smooth --cross-cov output?)",
-                         path, lineno, xcov_cols[k]);
-                goto fail;
-            }
+        const char *miss = header_cols(line, xcov_cols, (int)NXCOL, col);
+        if (miss) {
+            snprintf(err, errlen, "%s:%d: header has no column %s (not aidnav-smooth --cross-cov output?)", path,
+                     lineno, miss);
+            goto fail;
         }
     }
     int maxcol = 0;
@@ -690,16 +694,10 @@ long verify_read_truth(const char *path, double lat0, double lon0, verify_truth_
     }
     lineno = 1;
     {
-        char *fl[64];
-        int n = split_csv(line, fl, 63);
-        for (int k = 0; k < 4; k++) {
-            col[k] = -1;
-            for (int i = 0; i < n && i < 63; i++)
-                if (!strcmp(fl[i], cols[k])) col[k] = i;
-            if (col[k] < 0) {
-                snprintf(err, errlen, "%s:1: header has no column %s", path, cols[k]);
-                goto fail;
-            }
+        const char *miss = header_cols(line, cols, 4, col);
+        if (miss) {
+            snprintf(err, errlen, "%s:1: header has no column %s", path, miss);
+            goto fail;
         }
     }
     while (getline_(&line, &cap, f)) {

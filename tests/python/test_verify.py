@@ -197,25 +197,30 @@ def _straight_nav(tmp, psi=math.radians(30.0), n=4000, sn=0.7, se=0.4, spsi=math
     return recs
 
 
-def test_georeference_and_covariance_match_the_closed_form(tmp_path):
-    psi, sn, se, spsi = math.radians(30.0), 0.7, 0.4, math.radians(0.3)
-    nav = tmp_path / "nav.lcmlog"
-    mission = tmp_path / "mission.lcmlog"
-    recs = _straight_nav(tmp_path, psi, 4000, sn, se, spsi)
-    _write_nav(nav, recs)
-    # raw: fixes on the same track (lat/lon by docs/MODEL.md §8), compass = psi
+def _write_straight_raw(path, psi, n):
+    """The raw solution of _straight_nav's track: 1 Hz fixes on it (lat/lon by
+    docs/MODEL.md §8) and the compass = psi."""
     a, f = 6378137.0, 1 / 298.257223563
     e2 = f * (2 - f)
     s = math.sin(math.radians(LAT0))
     w = math.sqrt(1 - e2 * s * s)
     rm, rn = a * (1 - e2) / w ** 3, a / w
     fixes, heads = [], []
-    for k in range(4000):
-        n, e = 2.0 * k * math.cos(psi), 2.0 * k * math.sin(psi)
-        fixes.append((T0 + k * 1_000_000, LAT0 + math.degrees(n / rm),
-                      LON0 + math.degrees(e / (rn * math.cos(math.radians(LAT0))))))
+    for k in range(n):
+        pn, pe = 2.0 * k * math.cos(psi), 2.0 * k * math.sin(psi)
+        fixes.append((T0 + k * 1_000_000, LAT0 + math.degrees(pn / rm),
+                      LON0 + math.degrees(pe / (rn * math.cos(math.radians(LAT0))))))
         heads.append((T0 + k * 1_000_000, psi))
-    _write_nav(mission, [], fixes, heads)
+    _write_nav(path, [], fixes, heads)
+
+
+def test_georeference_and_covariance_match_the_closed_form(tmp_path):
+    psi, sn, se, spsi = math.radians(30.0), 0.7, 0.4, math.radians(0.3)
+    nav = tmp_path / "nav.lcmlog"
+    mission = tmp_path / "mission.lcmlog"
+    recs = _straight_nav(tmp_path, psi, 4000, sn, se, spsi)
+    _write_nav(nav, recs)
+    _write_straight_raw(mission, psi, 4000)
     picks = tmp_path / "picks.csv"
     t_pick = T0 + 1000 * 1_000_000 + 500_000          # between two records
     slant, alt, along = 50.0, 30.0, 0.3
@@ -296,18 +301,7 @@ def test_offset_sigma_with_cross_covariances_matches_the_closed_form(tmp_path):
     psi, sn, se, spsi = math.radians(30.0), 0.7, 0.4, math.radians(0.3)
     nav, mission = tmp_path / "nav.lcmlog", tmp_path / "mission.lcmlog"
     _write_nav(nav, _straight_nav(tmp_path, psi, 4000, sn, se, spsi))
-    a, f = 6378137.0, 1 / 298.257223563
-    e2 = f * (2 - f)
-    s_ = math.sin(math.radians(LAT0))
-    w = math.sqrt(1 - e2 * s_ * s_)
-    rm, rn = a * (1 - e2) / w ** 3, a / w
-    fixes, heads = [], []
-    for k in range(4000):
-        n, e = 2.0 * k * math.cos(psi), 2.0 * k * math.sin(psi)
-        fixes.append((T0 + k * 1_000_000, LAT0 + math.degrees(n / rm),
-                      LON0 + math.degrees(e / (rn * math.cos(math.radians(LAT0))))))
-        heads.append((T0 + k * 1_000_000, psi))
-    _write_nav(mission, [], fixes, heads)
+    _write_straight_raw(mission, psi, 4000)
     ta, tb = T0 + 1000 * 1_000_000, T0 + 3100 * 1_000_000     # on records: no interpolation
     picks = tmp_path / "picks.csv"
     picks.write_text("object_id,utime,side,slant_range_m,altitude_m,along_m\n"

@@ -27,7 +27,6 @@ functions are module-level so a worker runs them (cli.py maps them).
 from __future__ import annotations
 
 import configparser
-import math
 import os
 
 import numpy as np
