@@ -196,3 +196,23 @@ def test_reader_fast_path_reads_damaged_logs_as_the_reader_without_it(mission, t
         fast = subprocess.run([str(LCMDUMP), "/dev/stdin"], input=data, capture_output=True)
         ref = subprocess.run([str(LCMDUMP_REF), "/dev/stdin"], input=data, capture_output=True)
         assert fast.stdout == ref.stdout, i
+
+
+def test_cross_cov_gives_the_same_rows_with_one_or_two_threads(tmp_path):
+    # --picks/--cross-cov: its hook runs in the calling thread during the RTS
+    # pass, on_smoothed in the output thread after it
+    sim(tmp_path / "s.lcmlog", duration=900, seed=5,
+        extra=("--scenario", "survey", "--objects", "6", "--picks", tmp_path / "picks.csv"))
+    got = []
+    for n in (1, 2):
+        d = tmp_path / f"x{n}"
+        d.mkdir()
+        p = run([SMOOTH, tmp_path / "s.lcmlog", "-o", d / "o.lcmlog", "--csv", d / "o.csv",
+                 "--picks", tmp_path / "picks.csv", "--cross-cov", d / "xc.csv",
+                 "--cross-cov-min-separation", "0", "--threads", n])
+        assert p.returncode in (0, 3), p.stderr
+        rows = [ln for ln in (d / "xc.csv").read_text().splitlines() if not ln.startswith("#")]
+        err = [ln.replace(str(d), "D") for ln in p.stderr.splitlines() if " s (" not in ln]
+        got.append((p.returncode, err, rows, (d / "o.lcmlog").read_bytes(), (d / "o.csv").read_bytes()))
+    assert len(got[0][2]) > 1, got[0][1]
+    assert got[1] == got[0]
