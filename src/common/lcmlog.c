@@ -304,6 +304,20 @@ static int skip_bytes(lcmlog_t *lg, uint64_t n)
     return 0;
 }
 
+/* The event's header fields from its bytes at p (both paths of lcmlog_next). */
+static void take_header(lcmlog_t *lg, lcmlog_event_t *ev, const uint8_t *p, uint64_t off, uint32_t cl,
+                        uint32_t dl)
+{
+    ev->eventnum = be64(p + 4);
+    ev->timestamp = be64(p + 12);
+    ev->offset = off;
+    ev->channel_len = cl;
+    ev->data_len = dl;
+    memcpy(ev->channel, p + LCMLOG_HEADER, cl);
+    ev->channel[cl] = 0;
+    lg->events++;
+}
+
 int lcmlog_next(lcmlog_t *lg, lcmlog_event_t *ev)
 {
     char why[LCMLOG_REASON_MAX];
@@ -338,14 +352,7 @@ int lcmlog_next(lcmlog_t *lg, lcmlog_event_t *ev)
                 else
                     r = 1;
                 if (r) {
-                    ev->eventnum = be64(p + 4);
-                    ev->timestamp = be64(p + 12);
-                    ev->offset = off;
-                    ev->channel_len = cl;
-                    ev->data_len = dl;
-                    memcpy(ev->channel, p + LCMLOG_HEADER, cl);
-                    ev->channel[cl] = 0;
-                    lg->events++;
+                    take_header(lg, ev, p, off, cl, dl);
                     ev->data = p + LCMLOG_HEADER + cl;
                     lg->pos += (uint32_t)total;
                     lg->last_offset = off;
@@ -459,14 +466,7 @@ int lcmlog_next(lcmlog_t *lg, lcmlog_event_t *ev)
             continue;
         }
         flush_bad(lg, off);
-        ev->eventnum = be64(p + 4);
-        ev->timestamp = be64(p + 12);
-        ev->offset = off;
-        ev->channel_len = cl;
-        ev->data_len = dl;
-        memcpy(ev->channel, p + LCMLOG_HEADER, cl);
-        ev->channel[cl] = 0;
-        lg->events++;
+        take_header(lg, ev, p, off, cl, dl);
         if (large) {
             ev->data = NULL;
             lg->pos += LCMLOG_HEADER + cl;
