@@ -503,6 +503,8 @@ long verify_read_picks(const char *path, verify_pick_t **out, FILE *bad, long *n
             goto fail;
         }
     }
+    int maxcol = 0;
+    for (int k = 0; k < 6; k++) if (col[k] > maxcol) maxcol = col[k];
     while (getline_(&line, &cap, f)) {
         lineno++;
         char *fl[64];
@@ -513,8 +515,6 @@ long verify_read_picks(const char *path, verify_pick_t **out, FILE *bad, long *n
         verify_pick_t q;
         memset(&q, 0, sizeof q);
         q.line = lineno;
-        int maxcol = 0;
-        for (int k = 0; k < 6; k++) if (col[k] > maxcol) maxcol = col[k];
         if (n <= maxcol) {
             snprintf(whybuf, sizeof whybuf, "%d fields, want at least %d", n, maxcol + 1);
             why = whybuf;

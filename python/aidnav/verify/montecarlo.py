@@ -1,12 +1,14 @@
 """aidnav-verify-montecarlo: Table 3's statistics over many simulated surveys.
 
     aidnav-verify-montecarlo --runs N [--seed0 S] [--duration S] [--objects K]
-                             [--jobs J] [--independent] [--out DIR] [--keep]
+                             [--jobs J | --workers N | --scheduler ADDR]
+                             [--independent] [--out DIR] [--keep]
 
 For each seed S .. S+N-1: aidnav-sim --scenario survey --objects K (picks and
 the objects' truth) -> aidnav-smooth (with --picks and --cross-cov: the RTS
 cross-covariance of the smoothed errors at the picks) -> aidnav-verify
---cross-cov (Table 3 without coverage).  Pooled over the runs, per solution
+--cross-cov (Table 3 without coverage), each seed a Dask task (aidnav.batch's
+engine, as aidnav-montecarlo: a LocalCluster, or --scheduler's).  Pooled over the runs, per solution
 (raw, filtered, smoothed):
 
   within 1 sigma     axis offsets inside their theoretical 1 sigma, of all
@@ -30,7 +32,7 @@ usage, 1 a run failed (one line: seed, program, its error).
 from __future__ import annotations
 
 import argparse
-import concurrent.futures
+import functools
 import json
 import math
 import os
@@ -41,6 +43,7 @@ import sys
 import tempfile
 
 from aidnav import cli
+from aidnav.batch import dask_run
 
 PROG = "aidnav-verify-montecarlo"
 SOLS = ("raw", "filtered", "smoothed")
@@ -53,7 +56,10 @@ def _tool(name):
 
 
 def _run(seed, argv, cwd):
-    p = subprocess.run(argv, cwd=cwd, capture_output=True, text=True)
+    try:
+        p = subprocess.run(argv, cwd=cwd, capture_output=True, text=True)
+    except OSError as e:
+        raise cli.CliError(f"seed {seed}: {argv[0]}: {e.strerror}") from None
     if p.returncode not in (0, 3):
         last = (p.stderr.strip().splitlines() or ["(no message)"])[-1]
         raise cli.CliError(f"seed {seed}: {pathlib.Path(argv[0]).name} exited {p.returncode}: {last}")
@@ -173,11 +179,12 @@ def main(argv=None):
                    help="extra aidnav-sim argument (repeatable; --sim-arg=--flag)")
     p.add_argument("--independent", action="store_true",
                    help="no smoothed cross-covariance (aidnav-smooth without --cross-cov)")
-    p.add_argument("--jobs", type=cli.positive_int, default=os.cpu_count() or 1, metavar="J",
-                   help="runs at once (default: one per core)")
+    p.add_argument("--jobs", type=cli.positive_int, dest="workers", metavar="J",
+                   help="the same as --workers (runs in parallel on a LocalCluster)")
     p.add_argument("--out", default="aidnav-verify-montecarlo", metavar="DIR", help="output directory")
     p.add_argument("--keep", action="store_true", help="keep every run's files in DIR/runs")
-    p.add_argument("--quiet", action="store_true", help="no table on stdout")
+    p.add_argument("--quiet", action="store_true", help="no table on stdout, no progress on stderr")
+    dask_run.add_arguments(p)
     try:
         args = p.parse_args(argv)
     except SystemExit as e:
@@ -191,8 +198,16 @@ def main(argv=None):
     work = out / "runs" if args.keep else pathlib.Path(tempfile.mkdtemp(prefix="verify-mc-", dir=out))
     seeds = list(range(args.seed0, args.seed0 + args.runs))
     try:
-        with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as ex:
-            runs = list(ex.map(lambda s: one_run(s, args, work), seeds))
+        with dask_run.open_client(args, prog=PROG, quiet=args.quiet) as client:
+            done = dask_run.map_ordered(client, functools.partial(one_run, args=args, workdir=str(work)), seeds,
+                                        prog=PROG, names=[f"seed{s}" for s in seeds], progress=not args.quiet,
+                                        key_prefix="verify-montecarlo", on_failure=lambda d: None)
+        failed = [d for d in done if not d.ok]
+        if failed:
+            raise cli.CliError(failed[0].error)
+        runs = [d.value for d in done]
+    except dask_run.ClusterError as e:
+        raise cli.CliError(str(e)) from None
     finally:
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
