@@ -341,7 +341,21 @@ static void put_be(uint8_t *p, uint64_t v, int n)
     for (int i = n - 1; i >= 0; i--, v >>= 8) p[i] = (uint8_t)v;
 }
 
-static int write_nav(run_t *r, const char *channel, size_t cl, int idx, const aidnav_nav_t *m)
+/* lcm-gen's encoder, when smooth_encode_nav's layout does not hold (out of
+ * line: the direct path's nav_t stays a local the compiler can dissolve). */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static int encode_lcmgen(uint8_t *p, const run_t *r, int8_t kind, const smooth_epoch_t *e)
+{
+    aidnav_nav_t m;
+    fill_nav(&m, r, kind, e);
+    return aidnav_nav_t_encode(p, 0, 256, &m);
+}
+
+/* Epoch e as the nav_t of kind `kind` (0 NAV_DEADRECKON, 1 NAV_FILTERED,
+ * 2 NAV_SMOOTHED: also the index of r->written) on `channel`. */
+static int write_nav(run_t *r, const char *channel, size_t cl, int kind, const smooth_epoch_t *e)
 {
     if (cl > 32 || (OUT_BUF - outlen < LCMLOG_HEADER + 32 + 256 && out_flush(r) != 0)) {
         snprintf(r->err, sizeof r->err, "%s: write error: %s", r->out_tmp,
@@ -349,24 +363,30 @@ static int write_nav(run_t *r, const char *channel, size_t cl, int idx, const ai
         return -1;
     }
     uint8_t *buf = outbuf + outlen;
-    int n = nav_direct ? smooth_encode_nav(buf + LCMLOG_HEADER + cl, m)
-                       : aidnav_nav_t_encode(buf + LCMLOG_HEADER + cl, 0, 256, m);
+    int n;
+    if (nav_direct) {
+        aidnav_nav_t m;
+        fill_nav(&m, r, (int8_t)kind, e);
+        n = smooth_encode_nav(buf + LCMLOG_HEADER + cl, &m);
+    } else {
+        n = encode_lcmgen(buf + LCMLOG_HEADER + cl, r, (int8_t)kind, e);
+    }
     if (n < 0) {
         snprintf(r->err, sizeof r->err, "%s: cannot encode a nav_t", r->out_tmp);
         return -1;
     }
     put_be(buf, LCMLOG_SYNC, 4);
     put_be(buf + 4, (uint64_t)r->log->eventcount, 8);
-    put_be(buf + 12, (uint64_t)m->utime, 8);
+    put_be(buf + 12, (uint64_t)e->utime, 8);   /* the nav_t's utime */
     put_be(buf + 20, cl, 4);
     put_be(buf + 24, (uint64_t)n, 4);
     memcpy(buf + LCMLOG_HEADER, channel, cl);
     outlen += LCMLOG_HEADER + cl + (size_t)n;
     r->log->eventcount++;
-    r->written[idx]++;
+    r->written[kind]++;
     return 0;
 }
-#define WRITE_NAV(r, ch, idx, m) write_nav(r, ch, sizeof ch - 1, idx, m)
+#define WRITE_NAV(r, ch, kind, e) write_nav(r, ch, sizeof ch - 1, kind, e)
 
 /* Epoch from the filtered solution (+ side) or the dead reckoning. */
 static void epoch_from_solution(smooth_epoch_t *e, const aidnav_solution_t *s,
@@ -433,9 +453,7 @@ static void interpolate(const run_t *r, const smooth_epoch_t *a, const smooth_ep
 
 static int emit_smoothed(run_t *r, const smooth_epoch_t *e)
 {
-    aidnav_nav_t m;
-    fill_nav(&m, r, 2, e);
-    if (WRITE_NAV(r, "NAV_SMOOTHED", 2, &m) != 0) return -1;
+    if (WRITE_NAV(r, "NAV_SMOOTHED", 2, e) != 0) return -1;
     if (smooth_export_epoch(&r->x, e) != 0) {
         snprintf(r->err, sizeof r->err, "%s", r->x.err);
         return -1;
@@ -455,20 +473,46 @@ static void held_run_end(run_t *r, int64_t t)
     r->seg_held = 0;
 }
 
-static int on_smoothed(void *ctx, const aidnav_solution_t *s)
+/* The two stages of the outputs of the backward pass (smooth_pipe.h): the
+ * build of each smoothed solution's epochs (the calling thread: the side
+ * record, the epochs, the flags, the grid, the held depths, the progress)
+ * and their emit (the output thread, unless --threads 1: nav_t, encoding,
+ * writes, exports).  The build's own failures have their text in
+ * build_err (the output thread may be writing r->err meanwhile) and return
+ * BUILD_FAILED; the emit's have it in r->err and return 1. */
+#define BUILD_FAILED 2
+static char build_err[sizeof ((run_t *)0)->err];
+
+/* The slot of the next output epoch (nav_t kind `kind`), sent by smooth_out_push. */
+static smooth_epoch_t *next_epoch(smooth_out_t *o, int kind)
+{
+    smooth_out_item_t *it = smooth_out_next(o);
+    it->kind = kind;
+    return &it->e;
+}
+
+static int on_smoothed_emit(void *ctx, const smooth_out_item_t *it)
+{
+    run_t *r = ctx;
+    if (it->kind == 2) return emit_smoothed(r, &it->e) != 0;
+    if (it->kind == 0) return WRITE_NAV(r, "NAV_DEADRECKON", 0, &it->e) != 0;
+    return WRITE_NAV(r, "NAV_FILTERED", 1, &it->e) != 0;
+}
+
+static int on_smoothed_build(void *ctx, smooth_out_t *o, const aidnav_solution_t *s)
 {
     run_t *r = ctx;
     side_rec_t sd;
     if (fread(&sd, sizeof sd, 1, r->side) != 1) {
-        snprintf(r->err, sizeof r->err, "%s: record %" PRIu64 ": cannot read the side file",
+        snprintf(build_err, sizeof build_err, "%s: record %" PRIu64 ": cannot read the side file",
                  r->side_name, r->k);
-        return 1;
+        return BUILD_FAILED;
     }
     if (sd.utime != s->utime) {
-        snprintf(r->err, sizeof r->err, "%s: record %" PRIu64 ": utime %" PRId64
+        snprintf(build_err, sizeof build_err, "%s: record %" PRIu64 ": utime %" PRId64
                  " does not match the smoothed step's %" PRId64 " (internal error)",
                  r->side_name, r->k, sd.utime, s->utime);
-        return 1;
+        return BUILD_FAILED;
     }
     if (sd.dr.flags & SMOOTH_SIDE_NO_DEPTH) {
         /* no DEPTH sample yet in this segment: its depth is unknown (the
@@ -480,51 +524,59 @@ static int on_smoothed(void *ctx, const aidnav_solution_t *s)
     }
     if (r->seg_held && !r->have_prev) held_run_end(r, sd.utime);
     r->depth_known++;
-    smooth_epoch_t dr, fi, sm;
-    epoch_from_dr(&dr, &sd);
-    epoch_from_solution(&fi, &sd.filt, &sd);
+    /* the segment being smoothed (--records: the one of navd's records) */
+    const int si = r->nseg > 1 ? r->nseg - 1 : 0;
+    const uint32_t seg = (uint32_t)(si < 255 ? si : 255) << SMOOTH_F_SEGMENT_SHIFT;
+    smooth_epoch_t sm;
     epoch_from_solution(&sm, s, &sd);
-    {
-        /* the segment being smoothed (--records: the one of navd's records) */
-        const int si = r->nseg > 1 ? r->nseg - 1 : 0;
-        const uint32_t seg = (uint32_t)(si < 255 ? si : 255) << SMOOTH_F_SEGMENT_SHIFT;
-        dr.flags |= seg;
-        fi.flags |= seg;
-        sm.flags |= seg;
-        while (r->recov_cursor < r->nrecov && r->recov[r->recov_cursor].t < sm.utime)
-            r->recov_cursor++;
-        if (r->recov_cursor < r->nrecov && r->recov[r->recov_cursor].t == sm.utime &&
-            recovery_is_step(&r->recov[r->recov_cursor]))
-            sm.flags |= SMOOTH_F_FIX_STEP;
-    }
+    sm.flags |= seg;
+    while (r->recov_cursor < r->nrecov && r->recov[r->recov_cursor].t < sm.utime)
+        r->recov_cursor++;
+    if (r->recov_cursor < r->nrecov && r->recov[r->recov_cursor].t == sm.utime &&
+        recovery_is_step(&r->recov[r->recov_cursor]))
+        sm.flags |= SMOOTH_F_FIX_STEP;
+    /* the filtered epoch's vertical velocity is the smoothed one's (in no
+     * nav_t: the epochs carry it alike) */
+    int have_vd = 0;
     if (r->have_prev && sm.utime > r->prev.utime) {
-        double vd = (sm.depth - r->prev.depth) / ((double)(sm.utime - r->prev.utime) * 1e-6);
-        sm.velocity[2] = fi.velocity[2] = vd;
+        sm.velocity[2] = (sm.depth - r->prev.depth) / ((double)(sm.utime - r->prev.utime) * 1e-6);
+        have_vd = 1;
     } else if (r->have_prev) {
-        sm.velocity[2] = fi.velocity[2] = r->prev.velocity[2];
+        sm.velocity[2] = r->prev.velocity[2];
+        have_vd = 1;
     }
     if (r->grid_us > 0) {
         if (!r->have_prev) {
             r->next_grid = (sm.utime / r->grid_us) * r->grid_us;
             if (r->next_grid < sm.utime) r->next_grid += r->grid_us;
-            if (r->next_grid == sm.utime && emit_smoothed(r, &sm) != 0) return 1;
-            if (r->next_grid == sm.utime) r->next_grid += r->grid_us;
+            if (r->next_grid == sm.utime) {
+                *next_epoch(o, 2) = sm;
+                if (smooth_out_push(o)) return 1;
+                r->next_grid += r->grid_us;
+            }
         } else {
             while (r->next_grid <= sm.utime) {
-                smooth_epoch_t g;
-                if (r->next_grid == sm.utime) g = sm;
-                else interpolate(r, &r->prev, &sm, r->next_grid, &g);
-                if (emit_smoothed(r, &g) != 0) return 1;
+                smooth_epoch_t *g = next_epoch(o, 2);
+                if (r->next_grid == sm.utime) *g = sm;
+                else interpolate(r, &r->prev, &sm, r->next_grid, g);
+                if (smooth_out_push(o)) return 1;
                 r->next_grid += r->grid_us;
             }
         }
     }
-    aidnav_nav_t m;
-    fill_nav(&m, r, 0, &dr);
-    if (WRITE_NAV(r, "NAV_DEADRECKON", 0, &m) != 0) return 1;
-    fill_nav(&m, r, 1, &fi);
-    if (WRITE_NAV(r, "NAV_FILTERED", 1, &m) != 0) return 1;
-    if (r->grid_us == 0 && emit_smoothed(r, &sm) != 0) return 1;
+    smooth_epoch_t *e = next_epoch(o, 0);
+    epoch_from_dr(e, &sd);
+    e->flags |= seg;
+    if (smooth_out_push(o)) return 1;
+    e = next_epoch(o, 1);
+    epoch_from_solution(e, &sd.filt, &sd);
+    e->flags |= seg;
+    if (have_vd) e->velocity[2] = sm.velocity[2];
+    if (smooth_out_push(o)) return 1;
+    if (r->grid_us == 0) {
+        *next_epoch(o, 2) = sm;
+        if (smooth_out_push(o)) return 1;
+    }
     r->prev = sm;
     r->have_prev = 1;
     r->k++;
@@ -539,18 +591,22 @@ static int on_smoothed(void *ctx, const aidnav_solution_t *s)
 
 /* The backward pass: aidnav_smooth (through smooth_xcov_smooth: with
  * --cross-cov its hook, in this thread, during the RTS pass, before any
- * solution is delivered), with on_smoothed (the epochs, encoding and writing
- * of every output) in an output thread of its own unless --threads 1
- * (smooth_pipe.h).  Its status; AIDNAV_E_CALLBACK with r->err when an output
- * failed (r->xc.err when the cross-covariance did). */
+ * solution is delivered), each solution's epochs built in this thread and
+ * emitted (encoding and writing of every output) in an output thread of its
+ * own unless --threads 1 (smooth_pipe.h).  Its status; AIDNAV_E_CALLBACK
+ * with r->err when an output failed (r->xc.err when the cross-covariance
+ * did). */
 static smooth_out_t O;
 
 static aidnav_status_t smooth_deliver(run_t *r)
 {
-    if (smooth_out_start(&O, r->threads, on_smoothed, r, r->err, sizeof r->err) != 0)
+    if (smooth_out_start(&O, r->threads, on_smoothed_build, on_smoothed_emit, r, r->err,
+                         sizeof r->err) != 0)
         return AIDNAV_E_CALLBACK;
     const aidnav_status_t st = smooth_xcov_smooth(&r->xc, &r->nav, r->side, smooth_out_put, &O);
-    if (smooth_out_finish(&O) != 0) return AIDNAV_E_CALLBACK;
+    const int rc = smooth_out_finish(&O);
+    if (rc == BUILD_FAILED) snprintf(r->err, sizeof r->err, "%s", build_err);
+    if (rc != 0) return AIDNAV_E_CALLBACK;
     return st;
 }
 

@@ -187,25 +187,31 @@ void smooth_feed_stop(smooth_feed_t *f)
     f->end_rr = -1;
 }
 
-/* ---- the outputs of the backward pass ------------------------------------ */
+/* ---- the outputs of the backward pass: build here, emit there ----------- */
 
 static void *out_main(void *arg)
 {
     smooth_out_t *o = arg;
+    int result = 0;                    /* emit's first failure, or build's reached */
     for (;;) {
         pthread_mutex_lock(&o->mu);
         while (o->count == 0) pthread_cond_wait(&o->filled, &o->mu);
         smooth_out_chunk_t *c = &o->ring[o->head];
         pthread_mutex_unlock(&o->mu);
-        for (uint32_t i = 0; i < c->n && !o->result; i++) o->result = o->fn(o->ctx, &c->s[i]);
+        for (uint32_t i = 0; i < c->n && !result; i++) result = o->emit(o->ctx, &c->it[i]);
+        const int emit_failed = result != 0;
+        if (!result && c->stop) result = c->stop;   /* every item before it emitted */
         const int end = c->end;
         pthread_mutex_lock(&o->mu);
-        if (o->result) o->failed = 1;
+        if (emit_failed) o->failed = 1;
         o->head = (o->head + 1) % SMOOTH_OUT_CHUNKS;
         o->count--;
         pthread_cond_signal(&o->freed);
         pthread_mutex_unlock(&o->mu);
-        if (end) return NULL;
+        if (end) {
+            o->result = result;        /* read after the join */
+            return NULL;
+        }
     }
 }
 
@@ -217,10 +223,11 @@ static smooth_out_chunk_t *out_acquire(smooth_out_t *o)
     pthread_mutex_unlock(&o->mu);
     c->n = 0;
     c->end = 0;
+    c->stop = 0;
     return c;
 }
 
-/* Hand the chunk being filled to the output thread; 1 when fn has failed. */
+/* Hand the chunk being filled to the output thread; 1 when emit has failed. */
 static int out_publish(smooth_out_t *o, int end)
 {
     o->pc->end = end;
@@ -234,14 +241,16 @@ static int out_publish(smooth_out_t *o, int end)
     return failed;
 }
 
-int smooth_out_start(smooth_out_t *o, int threads, smooth_out_fn fn, void *ctx, char *err,
-                     size_t errlen)
+int smooth_out_start(smooth_out_t *o, int threads, smooth_out_build_fn build,
+                     smooth_out_emit_fn emit, void *ctx, char *err, size_t errlen)
 {
-    o->fn = fn;
+    o->build = build;
+    o->emit = emit;
     o->ctx = ctx;
     o->threaded = threads > 1;
     o->running = 0;
     o->result = 0;
+    o->stopped = 0;
     o->failed = 0;
     o->head = o->count = o->ptail = 0;
     o->pc = NULL;
@@ -266,18 +275,38 @@ int smooth_out_start(smooth_out_t *o, int threads, smooth_out_fn fn, void *ctx, 
     return 0;
 }
 
+smooth_out_item_t *smooth_out_next(smooth_out_t *o)
+{
+    return o->threaded ? &o->pc->it[o->pc->n] : &o->one;
+}
+
+int smooth_out_push(smooth_out_t *o)
+{
+    if (!o->threaded) {
+        const int rc = o->emit(o->ctx, &o->one);
+        if (rc && !o->result) o->result = rc;
+        return rc;
+    }
+    if (++o->pc->n < SMOOTH_OUT_CHUNK) return 0;
+    const int failed = out_publish(o, 0);
+    o->pc = out_acquire(o);            /* (emptied after a failure: finish sends it as the end) */
+    if (failed) o->stopped = 1;
+    return failed;
+}
+
 int smooth_out_put(void *ctx, const aidnav_solution_t *s)
 {
     smooth_out_t *o = ctx;
-    if (!o->threaded) return o->result = o->fn(o->ctx, s);
-    o->pc->s[o->pc->n++] = *s;
-    if (o->pc->n < SMOOTH_OUT_CHUNK) return 0;
-    if (out_publish(o, 0)) {
-        o->pc = out_acquire(o);        /* (emptied: finish sends it as the end) */
-        return 1;
+    if (o->stopped) return 1;
+    const int rc = o->build(o->ctx, o, s);
+    if (!rc) return 0;
+    o->stopped = 1;
+    if (!o->threaded) {
+        if (!o->result) o->result = rc;   /* build's own (emit's is set already) */
+    } else if (!o->pc->stop) {
+        o->pc->stop = rc;              /* after the items pushed so far; emit's if it came first */
     }
-    o->pc = out_acquire(o);
-    return 0;
+    return 1;
 }
 
 int smooth_out_finish(smooth_out_t *o)

@@ -88,46 +88,95 @@ void smooth_feed_stop(smooth_feed_t *f);
 /* ---- the outputs of the backward pass ------------------------------------
  *
  * aidnav_smooth (the core, in the calling thread) delivers the smoothed
- * solutions in time order to smooth_out_put; an output thread takes them
- * from a bounded ring (SMOOTH_OUT_CHUNKS of SMOOTH_OUT_CHUNK solutions) and
- * calls fn on each, in the same order: the epochs, encoding and writing of
- * every output overlap the core's re-reading of its records.  fn's first
- * nonzero return stops the calls (as aidnav_smooth stops at its callback's):
- * smooth_out_put then returns nonzero, aidnav_smooth AIDNAV_E_CALLBACK, and
- * smooth_out_finish says so, whatever the core did meanwhile.
- * threads == 1: smooth_out_put is fn. */
-#define SMOOTH_OUT_CHUNK 256u
+ * solutions in time order to smooth_out_put.  Their outputs are made in two
+ * stages, one per thread (issue 17: before, one output thread did all of it
+ * and was busy all the time while the calling thread, re-reading the
+ * core's records, was busy a quarter of it):
+ *
+ *   build (the calling thread, inside smooth_out_put): everything that
+ *     follows the order of the solutions and its state: the side record,
+ *     the epochs (dead reckoning, filtered, smoothed, the grid's), the
+ *     flags, the held-depth bookkeeping, the progress line.  It hands each
+ *     output epoch on as an item: smooth_out_next gives the slot, the epoch
+ *     is built in place (no copy), smooth_out_push sends it.
+ *   emit (the output thread): each item in the order pushed: the nav_t,
+ *     its encoding with the log's event number, the 1 MB writes, the
+ *     exports (smooth_export_epoch).  The events are encoded and flushed
+ *     exactly as with one thread (same buffer, same flush points, same
+ *     write sizes), so the bytes, and which write fails first, are the same.
+ *
+ * The items travel through a bounded ring (SMOOTH_OUT_CHUNKS chunks of
+ * SMOOTH_OUT_CHUNK items, about 0.8 MB inside smooth_out_t: allocate it
+ * statically); nothing grows with the mission.  A grid (--rate) may give
+ * any number of items for one solution: a chunk is published whenever it
+ * is full, in the middle of a solution too.
+ *
+ * Failures, in the order of the items, whichever stage has them: emit's
+ * first nonzero return stops the emits (the rest of the ring is drained
+ * unseen); build sees it at its next publish and smooth_out_put returns
+ * nonzero (aidnav_smooth then AIDNAV_E_CALLBACK).  build's nonzero return
+ * (the side file unreadable, say) stops the build at once (smooth_out_put
+ * returns nonzero) and travels after the items it had pushed: if every
+ * one of them is emitted without failure, smooth_out_finish returns
+ * build's code, else emit's.  So the failure reported is the first in the
+ * order of the outputs, as with one thread; build and emit keep their
+ * error texts apart (different return codes say whose it is).
+ *
+ * threads == 1: no thread; smooth_out_push calls emit on the item at once
+ * (the one-thread reference: the same calls in the same order). */
+#include "smooth_export.h"
+
+#define SMOOTH_OUT_CHUNK 512u          /* items per chunk */
 #define SMOOTH_OUT_CHUNKS 8u
 
-typedef int (*smooth_out_fn)(void *ctx, const aidnav_solution_t *s);
+typedef struct {
+    int32_t kind;                      /* the caller's (aidnav-smooth: nav_t.kind) */
+    smooth_epoch_t e;
+} smooth_out_item_t;
+
+typedef struct smooth_out smooth_out_t;
+/* build: one solution to items (smooth_out_next/smooth_out_push); 0, or
+ * nonzero: stop (its own failure, or smooth_out_push's nonzero return). */
+typedef int (*smooth_out_build_fn)(void *ctx, smooth_out_t *o, const aidnav_solution_t *s);
+/* emit: one item; 0, or nonzero: stop. */
+typedef int (*smooth_out_emit_fn)(void *ctx, const smooth_out_item_t *it);
 
 typedef struct {
-    uint32_t n;
+    uint32_t n;                        /* items in it[] */
     int end;                           /* the last chunk */
-    aidnav_solution_t s[SMOOTH_OUT_CHUNK];
+    int stop;                          /* after the n items: build's failure (0: none) */
+    smooth_out_item_t it[SMOOTH_OUT_CHUNK];
 } smooth_out_chunk_t;
 
-typedef struct {
-    smooth_out_fn fn;
+struct smooth_out {
+    smooth_out_build_fn build;
+    smooth_out_emit_fn emit;
     void *ctx;
     int threaded, running;
-    int result;                        /* fn's first nonzero return (output thread) */
-    volatile int failed;               /* (read under mu) */
+    int result;                        /* the first failure in the order of the items */
+    int stopped;                       /* build: smooth_out_put has returned nonzero */
+    int failed;                        /* emit has failed (read under mu) */
+    smooth_out_item_t one;             /* threads == 1: the slot */
     pthread_t thread;
     pthread_mutex_t mu;
     pthread_cond_t filled, freed;
     uint32_t head, count, ptail;
-    smooth_out_chunk_t *pc;
+    smooth_out_chunk_t *pc;            /* the chunk build fills */
     smooth_out_chunk_t ring[SMOOTH_OUT_CHUNKS];
-} smooth_out_t;
+};
 
 /* 0, or -1 (the thread could not start; err set). */
-int smooth_out_start(smooth_out_t *o, int threads, smooth_out_fn fn, void *ctx, char *err,
-                     size_t errlen);
-/* The aidnav_solution_fn to give aidnav_smooth, with ctx = o. */
+int smooth_out_start(smooth_out_t *o, int threads, smooth_out_build_fn build,
+                     smooth_out_emit_fn emit, void *ctx, char *err, size_t errlen);
+/* The aidnav_solution_fn to give aidnav_smooth, with ctx = o: build. */
 int smooth_out_put(void *o, const aidnav_solution_t *s);
-/* After aidnav_smooth: every solution through fn, the thread joined; fn's
- * first nonzero return, or 0. */
+/* For build: the slot of the next item (never NULL), then sent by
+ * smooth_out_push (0; nonzero: the outputs have failed, build must return
+ * nonzero). */
+smooth_out_item_t *smooth_out_next(smooth_out_t *o);
+int smooth_out_push(smooth_out_t *o);
+/* After aidnav_smooth: every item through emit, the thread joined; the
+ * first failure in the order of the items (emit's or build's return), or 0. */
 int smooth_out_finish(smooth_out_t *o);
 
 #endif /* AIDNAV_SMOOTH_PIPE_H */
