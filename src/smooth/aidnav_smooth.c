@@ -270,7 +270,9 @@ static int die_usage(const char *msg)
     return 2;
 }
 
-static void fill_nav(aidnav_nav_t *m, const run_t *r, int8_t kind, const smooth_epoch_t *e)
+/* The nav_t of epoch e; origin_deg: the run's origin in degrees. */
+static void fill_nav(aidnav_nav_t *m, const double origin_deg[2], int8_t kind,
+                     const smooth_epoch_t *e)
 {
     memset(m, 0, sizeof *m);
     m->utime = e->utime;
@@ -280,8 +282,8 @@ static void fill_nav(aidnav_nav_t *m, const run_t *r, int8_t kind, const smooth_
     m->depth_m = e->depth;
     m->north_m = e->north;
     m->east_m = e->east;
-    m->origin_latitude_deg = r->origin_lat / DEG;
-    m->origin_longitude_deg = r->origin_lon / DEG;
+    m->origin_latitude_deg = origin_deg[0];
+    m->origin_longitude_deg = origin_deg[1];
     m->roll_rad = e->roll;
     m->pitch_rad = e->pitch;
     m->heading_rad = e->heading;
@@ -305,6 +307,17 @@ static void fill_nav(aidnav_nav_t *m, const run_t *r, int8_t kind, const smooth_
 static uint8_t outbuf[OUT_BUF];
 static size_t outlen;
 static int nav_direct = -1;        /* smooth_encode_nav's layout holds (-1: not yet asked) */
+
+/* The emit stage's state during a backward pass, apart from the run's: the
+ * build stage writes run_t's fields next to r->log and r->written (k, prev)
+ * on every solution, and one cache line written from both cores would move
+ * between them on every event.  Set by smooth_deliver, the counts added to
+ * r->written after it. */
+static struct {
+    _Alignas(64) lcm_eventlog_t *log;
+    uint64_t written[3];
+    double origin_deg[2];          /* r->origin_lat, r->origin_lon / DEG: fill_nav's */
+} EM;
 
 static lcm_eventlog_t *out_log_create(const char *path)
 {
@@ -346,15 +359,16 @@ static void put_be(uint8_t *p, uint64_t v, int n)
 #if defined(__GNUC__)
 __attribute__((noinline))
 #endif
-static int encode_lcmgen(uint8_t *p, const run_t *r, int8_t kind, const smooth_epoch_t *e)
+static int encode_lcmgen(uint8_t *p, int8_t kind, const smooth_epoch_t *e)
 {
     aidnav_nav_t m;
-    fill_nav(&m, r, kind, e);
+    fill_nav(&m, EM.origin_deg, kind, e);
     return aidnav_nav_t_encode(p, 0, 256, &m);
 }
 
 /* Epoch e as the nav_t of kind `kind` (0 NAV_DEADRECKON, 1 NAV_FILTERED,
- * 2 NAV_SMOOTHED: also the index of r->written) on `channel`. */
+ * 2 NAV_SMOOTHED: also the index of r->written) on `channel` (EM: during
+ * smooth_deliver only). */
 static int write_nav(run_t *r, const char *channel, size_t cl, int kind, const smooth_epoch_t *e)
 {
     if (cl > 32 || (OUT_BUF - outlen < LCMLOG_HEADER + 32 + 256 && out_flush(r) != 0)) {
@@ -366,24 +380,24 @@ static int write_nav(run_t *r, const char *channel, size_t cl, int kind, const s
     int n;
     if (nav_direct) {
         aidnav_nav_t m;
-        fill_nav(&m, r, (int8_t)kind, e);
+        fill_nav(&m, EM.origin_deg, (int8_t)kind, e);
         n = smooth_encode_nav(buf + LCMLOG_HEADER + cl, &m);
     } else {
-        n = encode_lcmgen(buf + LCMLOG_HEADER + cl, r, (int8_t)kind, e);
+        n = encode_lcmgen(buf + LCMLOG_HEADER + cl, (int8_t)kind, e);
     }
     if (n < 0) {
         snprintf(r->err, sizeof r->err, "%s: cannot encode a nav_t", r->out_tmp);
         return -1;
     }
     put_be(buf, LCMLOG_SYNC, 4);
-    put_be(buf + 4, (uint64_t)r->log->eventcount, 8);
+    put_be(buf + 4, (uint64_t)EM.log->eventcount, 8);
     put_be(buf + 12, (uint64_t)e->utime, 8);   /* the nav_t's utime */
     put_be(buf + 20, cl, 4);
     put_be(buf + 24, (uint64_t)n, 4);
     memcpy(buf + LCMLOG_HEADER, channel, cl);
     outlen += LCMLOG_HEADER + cl + (size_t)n;
-    r->log->eventcount++;
-    r->written[kind]++;
+    EM.log->eventcount++;
+    EM.written[kind]++;
     return 0;
 }
 #define WRITE_NAV(r, ch, kind, e) write_nav(r, ch, sizeof ch - 1, kind, e)
@@ -600,11 +614,16 @@ static smooth_out_t O;
 
 static aidnav_status_t smooth_deliver(run_t *r)
 {
+    memset(&EM, 0, sizeof EM);
+    EM.log = r->log;
+    EM.origin_deg[0] = r->origin_lat / DEG;
+    EM.origin_deg[1] = r->origin_lon / DEG;
     if (smooth_out_start(&O, r->threads, on_smoothed_build, on_smoothed_emit, r, r->err,
                          sizeof r->err) != 0)
         return AIDNAV_E_CALLBACK;
     const aidnav_status_t st = smooth_xcov_smooth(&r->xc, &r->nav, r->side, smooth_out_put, &O);
     const int rc = smooth_out_finish(&O);
+    for (int i = 0; i < 3; i++) r->written[i] += EM.written[i];
     if (rc == BUILD_FAILED) snprintf(r->err, sizeof r->err, "%s", build_err);
     if (rc != 0) return AIDNAV_E_CALLBACK;
     return st;
