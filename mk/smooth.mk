@@ -73,9 +73,9 @@ $(BUILD)/tests/test_utime_judge: tests/c/test_utime_judge.c src/common/utime_jud
 test-utime-judge: $(BUILD)/tests/test_utime_judge
 	@tests/run_suite.sh test-utime-judge $(BUILD)/tests/test_utime_judge
 
-# The Python suite uses aidnav-sim for the fixture check and the bench mission;
-# every other input is written by the tests themselves.
-test-smooth: $(BUILD)/bin/aidnav-smooth $(BUILD)/tests/aidnav-lcmdump $(BUILD)/tests/aidnav-lcmdump-ref $(BUILD)/bin/aidnav-sim $(LCMGEN_STAMP)
+# The Python suite uses aidnav-sim for the fixture check and the bench mission,
+# aidnav-navd for records to smooth (--records); every other input is written by the tests themselves.
+test-smooth: $(BUILD)/bin/aidnav-smooth $(BUILD)/tests/aidnav-lcmdump $(BUILD)/tests/aidnav-lcmdump-ref $(BUILD)/bin/aidnav-sim $(BUILD)/bin/aidnav-navd $(LCMGEN_STAMP)
 	@mkdir -p $(RESULTS)
 	PYTHONPATH="$(PYTHONPATH_TOOLS):$(CURDIR)/tests/python" \
 	AIDNAV_BIN="$(CURDIR)/$(BUILD)/bin" AIDNAV_LCMDUMP="$(CURDIR)/$(BUILD)/tests/aidnav-lcmdump" \

@@ -216,3 +216,60 @@ def test_cross_cov_gives_the_same_rows_with_one_or_two_threads(tmp_path):
         got.append((p.returncode, err, rows, (d / "o.lcmlog").read_bytes(), (d / "o.csv").read_bytes()))
     assert len(got[0][2]) > 1, got[0][1]
     assert got[1] == got[0]
+
+
+def test_side_file_cut_short_and_a_write_error_fail_in_the_order_of_the_outputs(tmp_path):
+    # --records over navd's records whose side file ends early: the build
+    # stage (side record, epochs; the calling thread) fails there, while the
+    # emit stage (encoding, writes; the output thread) may still be far
+    # behind it.  The failure reported is the first in the order of the
+    # outputs, as with one thread: the side file's when it comes before the
+    # output log's first 1 MB write, the write error (a file-size limit the
+    # store copy stays under) when that comes first, though the build met
+    # the end of the side file before the emit reached the write
+    import resource
+    import signal
+
+    import navd_util as u
+    veh, ves = tmp_path / "m.lcmlog", tmp_path / "v.lcmlog"
+    sim(veh, duration=240, seed=3, vessel=ves)
+    u.merge_by_receive_time([str(veh), str(ves)], tmp_path / "in.lcmlog")
+    r = run([SMOOTH.parent / "aidnav-navd", "--lcm-url", "memq://", "--replay", tmp_path / "in.lcmlog",
+             "--speed", "100", "--record", tmp_path / "rec.lcmlog", "--summary", tmp_path / "n.json",
+             "--records", tmp_path / "records"], timeout=300)
+    assert r.returncode == 0, r.stderr
+    store = (tmp_path / "records" / "nav.store").stat().st_size
+    side = (tmp_path / "records" / "nav.side").read_bytes()
+    rec = len(side) // 2400                     # 2400 epochs: 240 s at 10 Hz
+    assert rec * 2400 == len(side)
+    # 3 nav_t events per epoch of 199 B: the first 1 MB write after ~1756 epochs
+    first_write_epoch = (1 << 20) // (3 * 199)
+    limit = store + 100_000
+    assert store < limit < 1 << 20
+
+    def limited():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    for keep, fsize, want in ((1000, False, "record 1000: cannot read the side file"),
+                              (1000, True, "record 1000: cannot read the side file"),
+                              (first_write_epoch + 50, False,
+                               f"record {first_write_epoch + 50}: cannot read the side file"),
+                              (first_write_epoch + 50, True, "o.lcmlog.partial: write error: File too large")):
+        rd = tmp_path / f"r{keep}"
+        if not rd.exists():
+            rd.mkdir()
+            (rd / "nav.store").write_bytes((tmp_path / "records" / "nav.store").read_bytes())
+            (rd / "navd.ckpt").write_bytes((tmp_path / "records" / "navd.ckpt").read_bytes())
+            (rd / "nav.side").write_bytes(side[:keep * rec])
+        got = []
+        for n in (1, 2):
+            d = tmp_path / f"o{keep}-{int(fsize)}-{n}"
+            d.mkdir()
+            p = run([SMOOTH, "--records", rd, "-o", d / "o.lcmlog", "--csv", d / "o.csv", "--threads", n],
+                    preexec_fn=limited if fsize else None)
+            assert p.returncode == 1, p.stderr
+            assert list(d.iterdir()) == []
+            got.append(p.stderr.replace(str(d), "D"))
+        assert got[0] == got[1], (keep, fsize)
+        assert want in got[0] and len(got[0].splitlines()) == 1, (keep, fsize, got[0])
