@@ -275,9 +275,22 @@ int smooth_out_start(smooth_out_t *o, int threads, smooth_out_build_fn build,
     return 0;
 }
 
+/* Items ahead of the one being built whose cache lines are asked for, for
+ * writing, before the build stores into them: the ring's lines come from
+ * the output thread's cache, where the emit last read them. */
+#define OUT_PREFETCH 4u
+
 smooth_out_item_t *smooth_out_next(smooth_out_t *o)
 {
-    return o->threaded ? &o->pc->it[o->pc->n] : &o->one;
+    if (!o->threaded) return &o->one;
+    smooth_out_chunk_t *c = o->pc;
+#if defined(__GNUC__)
+    if (c->n + OUT_PREFETCH < SMOOTH_OUT_CHUNK) {
+        const char *p = (const char *)&c->it[c->n + OUT_PREFETCH];
+        for (size_t k = 0; k < sizeof(smooth_out_item_t); k += 64) __builtin_prefetch(p + k, 1);
+    }
+#endif
+    return &c->it[c->n];
 }
 
 int smooth_out_push(smooth_out_t *o)
