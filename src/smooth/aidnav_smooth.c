@@ -513,36 +513,56 @@ static int on_smoothed_emit(void *ctx, const smooth_out_item_t *it)
     return WRITE_NAV(r, "NAV_FILTERED", 1, &it->e) != 0;
 }
 
+/* The side records, read a block at a time straight into SB (a request of
+ * at least the stream's 1 MB buffer bypasses it: one copy, not two), handed
+ * out one by one in file order; emptied by smooth_deliver.  NULL: none left
+ * (the end of the file, or a read error), as fread of one record gives. */
+#define SIDE_BLOCK (((1u << 20) + sizeof(side_rec_t) - 1) / sizeof(side_rec_t))
+static struct {
+    side_rec_t rec[SIDE_BLOCK];
+    size_t n, i;
+} SB;
+
+static const side_rec_t *side_next(run_t *r)
+{
+    if (SB.i == SB.n) {
+        SB.i = 0;
+        SB.n = fread(SB.rec, sizeof SB.rec[0], SIDE_BLOCK, r->side);
+        if (SB.n == 0) return NULL;
+    }
+    return &SB.rec[SB.i++];
+}
+
 static int on_smoothed_build(void *ctx, smooth_out_t *o, const aidnav_solution_t *s)
 {
     run_t *r = ctx;
-    side_rec_t sd;
-    if (fread(&sd, sizeof sd, 1, r->side) != 1) {
+    const side_rec_t *sdp = side_next(r);
+    if (!sdp) {
         snprintf(build_err, sizeof build_err, "%s: record %" PRIu64 ": cannot read the side file",
                  r->side_name, r->k);
         return BUILD_FAILED;
     }
-    if (sd.utime != s->utime) {
+    if (sdp->utime != s->utime) {
         snprintf(build_err, sizeof build_err, "%s: record %" PRIu64 ": utime %" PRId64
                  " does not match the smoothed step's %" PRId64 " (internal error)",
-                 r->side_name, r->k, sd.utime, s->utime);
+                 r->side_name, r->k, sdp->utime, s->utime);
         return BUILD_FAILED;
     }
-    if (sd.dr.flags & SMOOTH_SIDE_NO_DEPTH) {
+    if (sdp->dr.flags & SMOOTH_SIDE_NO_DEPTH) {
         /* no DEPTH sample yet in this segment: its depth is unknown (the
          * core holds 0): held out of every output, counted, summarised */
-        if (r->seg_held++ == 0) r->seg_held_first = sd.utime;
-        if (r->depth_held++ == 0) r->depth_held_first = sd.utime;
+        if (r->seg_held++ == 0) r->seg_held_first = sdp->utime;
+        if (r->depth_held++ == 0) r->depth_held_first = sdp->utime;
         r->k++;
         return 0;
     }
-    if (r->seg_held && !r->have_prev) held_run_end(r, sd.utime);
+    if (r->seg_held && !r->have_prev) held_run_end(r, sdp->utime);
     r->depth_known++;
     /* the segment being smoothed (--records: the one of navd's records) */
     const int si = r->nseg > 1 ? r->nseg - 1 : 0;
     const uint32_t seg = (uint32_t)(si < 255 ? si : 255) << SMOOTH_F_SEGMENT_SHIFT;
     smooth_epoch_t sm;
-    epoch_from_solution(&sm, s, &sd);
+    epoch_from_solution(&sm, s, sdp);
     sm.flags |= seg;
     while (r->recov_cursor < r->nrecov && r->recov[r->recov_cursor].t < sm.utime)
         r->recov_cursor++;
@@ -579,11 +599,11 @@ static int on_smoothed_build(void *ctx, smooth_out_t *o, const aidnav_solution_t
         }
     }
     smooth_epoch_t *e = next_epoch(o, 0);
-    epoch_from_dr(e, &sd);
+    epoch_from_dr(e, sdp);
     e->flags |= seg;
     if (smooth_out_push(o)) return 1;
     e = next_epoch(o, 1);
-    epoch_from_solution(e, &sd.filt, &sd);
+    epoch_from_solution(e, &sdp->filt, sdp);
     e->flags |= seg;
     if (have_vd) e->velocity[2] = sm.velocity[2];
     if (smooth_out_push(o)) return 1;
@@ -615,6 +635,7 @@ static smooth_out_t O;
 static aidnav_status_t smooth_deliver(run_t *r)
 {
     memset(&EM, 0, sizeof EM);
+    SB.n = SB.i = 0;
     EM.log = r->log;
     EM.origin_deg[0] = r->origin_lat / DEG;
     EM.origin_deg[1] = r->origin_lon / DEG;
