@@ -270,8 +270,13 @@ static int die_usage(const char *msg)
     return 2;
 }
 
-/* The nav_t of epoch e; origin_deg: the run's origin in degrees. */
-static void fill_nav(aidnav_nav_t *m, const double origin_deg[2], int8_t kind,
+/* The nav_t of epoch e; origin_deg: the run's origin in degrees.  Inline
+ * always: where the nav_t is a local encoded at once (smooth_encode_nav,
+ * inline too) the compiler then writes the fields straight to the buffer. */
+#if defined(__GNUC__)
+__attribute__((always_inline))
+#endif
+static inline void fill_nav(aidnav_nav_t *m, const double origin_deg[2], int8_t kind,
                      const smooth_epoch_t *e)
 {
     memset(m, 0, sizeof *m);
@@ -316,8 +321,11 @@ static int nav_direct = -1;        /* smooth_encode_nav's layout holds (-1: not 
 static struct {
     _Alignas(64) lcm_eventlog_t *log;
     uint64_t written[3];
-    double origin_deg[2];          /* r->origin_lat, r->origin_lon / DEG: fill_nav's */
 } EM;
+/* Read by both stages, written by smooth_deliver before they start. */
+static struct {
+    _Alignas(64) double origin_deg[2];   /* r->origin_lat, r->origin_lon / DEG: fill_nav's */
+} ORIG;
 
 static lcm_eventlog_t *out_log_create(const char *path)
 {
@@ -362,7 +370,7 @@ __attribute__((noinline))
 static int encode_lcmgen(uint8_t *p, int8_t kind, const smooth_epoch_t *e)
 {
     aidnav_nav_t m;
-    fill_nav(&m, EM.origin_deg, kind, e);
+    fill_nav(&m, ORIG.origin_deg, kind, e);
     return aidnav_nav_t_encode(p, 0, 256, &m);
 }
 
@@ -380,7 +388,7 @@ static int write_nav(run_t *r, const char *channel, size_t cl, int kind, const s
     int n;
     if (nav_direct) {
         aidnav_nav_t m;
-        fill_nav(&m, EM.origin_deg, (int8_t)kind, e);
+        fill_nav(&m, ORIG.origin_deg, (int8_t)kind, e);
         n = smooth_encode_nav(buf + LCMLOG_HEADER + cl, &m);
     } else {
         n = encode_lcmgen(buf + LCMLOG_HEADER + cl, (int8_t)kind, e);
@@ -399,6 +407,48 @@ static int write_nav(run_t *r, const char *channel, size_t cl, int kind, const s
     EM.log->eventcount++;
     EM.written[kind]++;
     return 0;
+}
+
+/* As write_nav, the nav_t already encoded (SMOOTH_NAV_SIZE bytes at nav,
+ * by encode_nav_item): the event around it. */
+static int write_nav_bytes(run_t *r, const char *channel, size_t cl, int kind, const uint8_t *nav)
+{
+    if (cl > 32 || (OUT_BUF - outlen < LCMLOG_HEADER + 32 + 256 && out_flush(r) != 0)) {
+        snprintf(r->err, sizeof r->err, "%s: write error: %s", r->out_tmp,
+                 cl > 32 ? "channel name too long" : strerror(errno));
+        return -1;
+    }
+    uint8_t *buf = outbuf + outlen;
+    put_be(buf, LCMLOG_SYNC, 4);
+    put_be(buf + 4, (uint64_t)EM.log->eventcount, 8);
+    memcpy(buf + 12, nav + 8, 8);       /* the nav_t's utime, big-endian already */
+    put_be(buf + 20, cl, 4);
+    put_be(buf + 24, SMOOTH_NAV_SIZE, 4);
+    memcpy(buf + LCMLOG_HEADER, channel, cl);
+    memcpy(buf + LCMLOG_HEADER + cl, nav, SMOOTH_NAV_SIZE);
+    outlen += LCMLOG_HEADER + cl + SMOOTH_NAV_SIZE;
+    EM.log->eventcount++;
+    EM.written[kind]++;
+    return 0;
+}
+
+#define WRITE_NAV_BYTES(r, ch, kind, nav) write_nav_bytes(r, ch, sizeof ch - 1, kind, nav)
+typedef char nav_fits_an_item[SMOOTH_NAV_SIZE <= sizeof(((smooth_out_item_t *)0)->u.bytes) ? 1 : -1];
+
+/* The build stage's encoding of epoch e as the nav_t of kind `kind` into
+ * the item (smooth_encode_nav's layout; else the epoch itself, for
+ * write_nav to encode with lcm-gen's encoder). */
+static void encode_nav_item(smooth_out_item_t *it, int kind, const smooth_epoch_t *e)
+{
+    it->kind = kind;
+    if (nav_direct) {
+        aidnav_nav_t m;
+        fill_nav(&m, ORIG.origin_deg, (int8_t)kind, e);
+        it->nbytes = smooth_encode_nav(it->u.bytes, &m);
+    } else {
+        it->nbytes = 0;
+        it->u.e = *e;
+    }
 }
 #define WRITE_NAV(r, ch, kind, e) write_nav(r, ch, sizeof ch - 1, kind, e)
 
@@ -502,15 +552,20 @@ static smooth_epoch_t *next_epoch(smooth_out_t *o, int kind)
 {
     smooth_out_item_t *it = smooth_out_next(o);
     it->kind = kind;
-    return &it->e;
+    it->nbytes = 0;
+    return &it->u.e;
 }
 
 static int on_smoothed_emit(void *ctx, const smooth_out_item_t *it)
 {
     run_t *r = ctx;
-    if (it->kind == 2) return emit_smoothed(r, &it->e) != 0;
-    if (it->kind == 0) return WRITE_NAV(r, "NAV_DEADRECKON", 0, &it->e) != 0;
-    return WRITE_NAV(r, "NAV_FILTERED", 1, &it->e) != 0;
+    if (it->kind == 2) return emit_smoothed(r, &it->u.e) != 0;
+    if (it->nbytes) {
+        if (it->kind == 0) return WRITE_NAV_BYTES(r, "NAV_DEADRECKON", 0, it->u.bytes) != 0;
+        return WRITE_NAV_BYTES(r, "NAV_FILTERED", 1, it->u.bytes) != 0;
+    }
+    if (it->kind == 0) return WRITE_NAV(r, "NAV_DEADRECKON", 0, &it->u.e) != 0;
+    return WRITE_NAV(r, "NAV_FILTERED", 1, &it->u.e) != 0;
 }
 
 /* The side records, read a block at a time straight into SB (a request of
@@ -598,14 +653,15 @@ static int on_smoothed_build(void *ctx, smooth_out_t *o, const aidnav_solution_t
             }
         }
     }
-    smooth_epoch_t *e = next_epoch(o, 0);
-    epoch_from_dr(e, sdp);
-    e->flags |= seg;
+    smooth_epoch_t e;
+    epoch_from_dr(&e, sdp);
+    e.flags |= seg;
+    encode_nav_item(smooth_out_next(o), 0, &e);
     if (smooth_out_push(o)) return 1;
-    e = next_epoch(o, 1);
-    epoch_from_solution(e, &sdp->filt, sdp);
-    e->flags |= seg;
-    if (have_vd) e->velocity[2] = sm.velocity[2];
+    epoch_from_solution(&e, &sdp->filt, sdp);
+    e.flags |= seg;
+    if (have_vd) e.velocity[2] = sm.velocity[2];
+    encode_nav_item(smooth_out_next(o), 1, &e);
     if (smooth_out_push(o)) return 1;
     if (r->grid_us == 0) {
         *next_epoch(o, 2) = sm;
@@ -637,8 +693,8 @@ static aidnav_status_t smooth_deliver(run_t *r)
     memset(&EM, 0, sizeof EM);
     SB.n = SB.i = 0;
     EM.log = r->log;
-    EM.origin_deg[0] = r->origin_lat / DEG;
-    EM.origin_deg[1] = r->origin_lon / DEG;
+    ORIG.origin_deg[0] = r->origin_lat / DEG;
+    ORIG.origin_deg[1] = r->origin_lon / DEG;
     if (smooth_out_start(&O, r->threads, on_smoothed_build, on_smoothed_emit, r, r->err,
                          sizeof r->err) != 0)
         return AIDNAV_E_CALLBACK;

@@ -98,12 +98,24 @@ void smooth_feed_stop(smooth_feed_t *f);
  *     the epochs (dead reckoning, filtered, smoothed, the grid's), the
  *     flags, the held-depth bookkeeping, the progress line.  It hands each
  *     output epoch on as an item: smooth_out_next gives the slot, the epoch
- *     is built in place (no copy), smooth_out_push sends it.
- *   emit (the output thread): each item in the order pushed: the nav_t,
- *     its encoding with the log's event number, the 1 MB writes, the
- *     exports (smooth_export_epoch).  The events are encoded and flushed
- *     exactly as with one thread (same buffer, same flush points, same
- *     write sizes), so the bytes, and which write fails first, are the same.
+ *     is built in place (no copy), smooth_out_push sends it.  The dead
+ *     reckoning's and the filtered epoch's nav_t (2 of every 3 events) it
+ *     encodes itself, into the item (the payload, without the event
+ *     header): their epochs are needed for nothing else.
+ *   emit (the output thread): each item in the order pushed: the smoothed
+ *     epochs' nav_t and encoding, every event's header with the log's event
+ *     number, the 1 MB writes, the exports (smooth_export_epoch).  The
+ *     events are flushed exactly as with one thread (same buffer, same
+ *     flush points, same write sizes), so the bytes, and which write fails
+ *     first, are the same.
+ * The split follows the per-thread profile of the 6 h mission (perf, 2
+ * cores): the calling thread's share of the delivery (re-reading the
+ * core's records) is about a third of the outputs' work, the writes'
+ * kernel time is the output thread's and cannot move; the encoding of two
+ * events in three moved over balances the two.  The ring's cache lines
+ * pass from one core to the other and back: smooth_out_next prefetches the
+ * lines of the item a few ahead for writing (without it the build stalls
+ * on every store when the ring is full, as with the exports).
  *
  * The items travel through a bounded ring (SMOOTH_OUT_CHUNKS chunks of
  * SMOOTH_OUT_CHUNK items, about 0.8 MB inside smooth_out_t: allocate it
@@ -131,7 +143,11 @@ void smooth_feed_stop(smooth_feed_t *f);
 
 typedef struct {
     int32_t kind;                      /* the caller's (aidnav-smooth: nav_t.kind) */
-    smooth_epoch_t e;
+    int32_t nbytes;                    /* 0: u.e, the epoch; else u.bytes, its message encoded */
+    union {
+        smooth_epoch_t e;
+        uint8_t bytes[sizeof(smooth_epoch_t)];
+    } u;
 } smooth_out_item_t;
 
 typedef struct smooth_out smooth_out_t;
