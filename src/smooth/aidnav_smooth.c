@@ -309,6 +309,7 @@ static inline void fill_nav(aidnav_nav_t *m, const double origin_deg[2], int8_t 
  * smooth_encode.h) and written 1 MB at a time (stdio unbuffered: no second
  * copy). */
 #define OUT_BUF (1u << 20)
+#define ERRLEN sizeof(((run_t *)0)->err)   /* r->err, and the build stage's build_err */
 static uint8_t outbuf[OUT_BUF];
 static size_t outlen;
 static int nav_direct = -1;        /* smooth_encode_nav's layout holds (-1: not yet asked) */
@@ -377,10 +378,11 @@ static int encode_lcmgen(uint8_t *p, int8_t kind, const smooth_epoch_t *e)
 /* Epoch e as the nav_t of kind `kind` (0 NAV_DEADRECKON, 1 NAV_FILTERED,
  * 2 NAV_SMOOTHED: also the index of r->written) on `channel` (EM: during
  * smooth_deliver only). */
-static int write_nav(run_t *r, const char *channel, size_t cl, int kind, const smooth_epoch_t *e)
+static int write_nav(run_t *r, char *err, const char *channel, size_t cl, int kind,
+                     const smooth_epoch_t *e)
 {
     if (cl > 32 || (OUT_BUF - outlen < LCMLOG_HEADER + 32 + 256 && out_flush(r) != 0)) {
-        snprintf(r->err, sizeof r->err, "%s: write error: %s", r->out_tmp,
+        snprintf(err, ERRLEN, "%s: write error: %s", r->out_tmp,
                  cl > 32 ? "channel name too long" : strerror(errno));
         return -1;
     }
@@ -394,7 +396,7 @@ static int write_nav(run_t *r, const char *channel, size_t cl, int kind, const s
         n = encode_lcmgen(buf + LCMLOG_HEADER + cl, (int8_t)kind, e);
     }
     if (n < 0) {
-        snprintf(r->err, sizeof r->err, "%s: cannot encode a nav_t", r->out_tmp);
+        snprintf(err, ERRLEN, "%s: cannot encode a nav_t", r->out_tmp);
         return -1;
     }
     put_be(buf, LCMLOG_SYNC, 4);
@@ -411,10 +413,11 @@ static int write_nav(run_t *r, const char *channel, size_t cl, int kind, const s
 
 /* As write_nav, the nav_t already encoded (SMOOTH_NAV_SIZE bytes at nav,
  * by encode_nav_item): the event around it. */
-static int write_nav_bytes(run_t *r, const char *channel, size_t cl, int kind, const uint8_t *nav)
+static int write_nav_bytes(run_t *r, char *err, const char *channel, size_t cl, int kind,
+                           const uint8_t *nav)
 {
     if (cl > 32 || (OUT_BUF - outlen < LCMLOG_HEADER + 32 + 256 && out_flush(r) != 0)) {
-        snprintf(r->err, sizeof r->err, "%s: write error: %s", r->out_tmp,
+        snprintf(err, ERRLEN, "%s: write error: %s", r->out_tmp,
                  cl > 32 ? "channel name too long" : strerror(errno));
         return -1;
     }
@@ -432,7 +435,7 @@ static int write_nav_bytes(run_t *r, const char *channel, size_t cl, int kind, c
     return 0;
 }
 
-#define WRITE_NAV_BYTES(r, ch, kind, nav) write_nav_bytes(r, ch, sizeof ch - 1, kind, nav)
+#define WRITE_NAV_BYTES(r, err, ch, kind, nav) write_nav_bytes(r, err, ch, sizeof ch - 1, kind, nav)
 typedef char nav_fits_an_item[SMOOTH_NAV_SIZE <= sizeof(((smooth_out_item_t *)0)->u.bytes) ? 1 : -1];
 
 /* The build stage's encoding of epoch e as the nav_t of kind `kind` into
@@ -450,7 +453,7 @@ static void encode_nav_item(smooth_out_item_t *it, int kind, const smooth_epoch_
         it->u.e = *e;
     }
 }
-#define WRITE_NAV(r, ch, kind, e) write_nav(r, ch, sizeof ch - 1, kind, e)
+#define WRITE_NAV(r, err, ch, kind, e) write_nav(r, err, ch, sizeof ch - 1, kind, e)
 
 /* Epoch from the filtered solution (+ side) or the dead reckoning. */
 static void epoch_from_solution(smooth_epoch_t *e, const aidnav_solution_t *s,
@@ -517,7 +520,7 @@ static void interpolate(const run_t *r, const smooth_epoch_t *a, const smooth_ep
 
 static int emit_smoothed(run_t *r, const smooth_epoch_t *e)
 {
-    if (WRITE_NAV(r, "NAV_SMOOTHED", 2, e) != 0) return -1;
+    if (WRITE_NAV(r, r->err, "NAV_SMOOTHED", 2, e) != 0) return -1;
     if (smooth_export_epoch(&r->x, e) != 0) {
         snprintf(r->err, sizeof r->err, "%s", r->x.err);
         return -1;
@@ -545,27 +548,53 @@ static void held_run_end(run_t *r, int64_t t)
  * build_err (the output thread may be writing r->err meanwhile) and return
  * BUILD_FAILED; the emit's have it in r->err and return 1. */
 #define BUILD_FAILED 2
-static char build_err[sizeof ((run_t *)0)->err];
-
-/* The slot of the next output epoch (nav_t kind `kind`), sent by smooth_out_push. */
-static smooth_epoch_t *next_epoch(smooth_out_t *o, int kind)
-{
-    smooth_out_item_t *it = smooth_out_next(o);
-    it->kind = kind;
-    it->nbytes = 0;
-    return &it->u.e;
-}
+#define ITEM_EXPORT 3              /* an item only for the exports (the smoothed epoch) */
+/* With exports (their text and writes the most work of the emit stage), the
+ * build stage writes the output log itself (the same write_nav, flushes,
+ * sizes) and hands the emit stage the smoothed epochs for the exports only;
+ * without, it encodes 2 events in 3 and the emit stage writes (smooth_pipe.h). */
+static int log_in_build;
+static char build_err[ERRLEN];
 
 static int on_smoothed_emit(void *ctx, const smooth_out_item_t *it)
 {
     run_t *r = ctx;
+    if (it->kind == ITEM_EXPORT) {
+        if (smooth_export_epoch(&r->x, &it->u.e) == 0) return 0;
+        snprintf(r->err, sizeof r->err, "%s", r->x.err);
+        return 1;
+    }
     if (it->kind == 2) return emit_smoothed(r, &it->u.e) != 0;
     if (it->nbytes) {
-        if (it->kind == 0) return WRITE_NAV_BYTES(r, "NAV_DEADRECKON", 0, it->u.bytes) != 0;
-        return WRITE_NAV_BYTES(r, "NAV_FILTERED", 1, it->u.bytes) != 0;
+        if (it->kind == 0) return WRITE_NAV_BYTES(r, r->err, "NAV_DEADRECKON", 0, it->u.bytes) != 0;
+        return WRITE_NAV_BYTES(r, r->err, "NAV_FILTERED", 1, it->u.bytes) != 0;
     }
-    if (it->kind == 0) return WRITE_NAV(r, "NAV_DEADRECKON", 0, &it->u.e) != 0;
-    return WRITE_NAV(r, "NAV_FILTERED", 1, &it->u.e) != 0;
+    if (it->kind == 0) return WRITE_NAV(r, r->err, "NAV_DEADRECKON", 0, &it->u.e) != 0;
+    return WRITE_NAV(r, r->err, "NAV_FILTERED", 1, &it->u.e) != 0;
+}
+
+/* One output epoch of the build stage, nav_t kind `kind`: 0; BUILD_FAILED
+ * (its own write failed: build_err); 1 (the emit stage has failed). */
+static int put_epoch(run_t *r, smooth_out_t *o, int kind, const smooth_epoch_t *e)
+{
+    static const char *const ch[3] = {"NAV_DEADRECKON", "NAV_FILTERED", "NAV_SMOOTHED"};
+    smooth_out_item_t *it;
+    if (log_in_build) {
+        if (write_nav(r, build_err, ch[kind], strlen(ch[kind]), kind, e) != 0) return BUILD_FAILED;
+        if (kind != 2) return 0;
+        it = smooth_out_next(o);
+        it->kind = ITEM_EXPORT;
+        it->nbytes = 0;
+        it->u.e = *e;
+    } else if (kind == 2) {
+        it = smooth_out_next(o);
+        it->kind = 2;
+        it->nbytes = 0;
+        it->u.e = *e;
+    } else {
+        encode_nav_item(smooth_out_next(o), kind, e);
+    }
+    return smooth_out_push(o) ? 1 : 0;
 }
 
 /* The side records, read a block at a time straight into SB (a request of
@@ -634,21 +663,21 @@ static int on_smoothed_build(void *ctx, smooth_out_t *o, const aidnav_solution_t
         sm.velocity[2] = r->prev.velocity[2];
         have_vd = 1;
     }
+    int rc;
     if (r->grid_us > 0) {
         if (!r->have_prev) {
             r->next_grid = (sm.utime / r->grid_us) * r->grid_us;
             if (r->next_grid < sm.utime) r->next_grid += r->grid_us;
             if (r->next_grid == sm.utime) {
-                *next_epoch(o, 2) = sm;
-                if (smooth_out_push(o)) return 1;
+                if ((rc = put_epoch(r, o, 2, &sm)) != 0) return rc;
                 r->next_grid += r->grid_us;
             }
         } else {
             while (r->next_grid <= sm.utime) {
-                smooth_epoch_t *g = next_epoch(o, 2);
-                if (r->next_grid == sm.utime) *g = sm;
-                else interpolate(r, &r->prev, &sm, r->next_grid, g);
-                if (smooth_out_push(o)) return 1;
+                smooth_epoch_t g;
+                if (r->next_grid == sm.utime) g = sm;
+                else interpolate(r, &r->prev, &sm, r->next_grid, &g);
+                if ((rc = put_epoch(r, o, 2, &g)) != 0) return rc;
                 r->next_grid += r->grid_us;
             }
         }
@@ -656,17 +685,12 @@ static int on_smoothed_build(void *ctx, smooth_out_t *o, const aidnav_solution_t
     smooth_epoch_t e;
     epoch_from_dr(&e, sdp);
     e.flags |= seg;
-    encode_nav_item(smooth_out_next(o), 0, &e);
-    if (smooth_out_push(o)) return 1;
+    if ((rc = put_epoch(r, o, 0, &e)) != 0) return rc;
     epoch_from_solution(&e, &sdp->filt, sdp);
     e.flags |= seg;
     if (have_vd) e.velocity[2] = sm.velocity[2];
-    encode_nav_item(smooth_out_next(o), 1, &e);
-    if (smooth_out_push(o)) return 1;
-    if (r->grid_us == 0) {
-        *next_epoch(o, 2) = sm;
-        if (smooth_out_push(o)) return 1;
-    }
+    if ((rc = put_epoch(r, o, 1, &e)) != 0) return rc;
+    if (r->grid_us == 0 && (rc = put_epoch(r, o, 2, &sm)) != 0) return rc;
     r->prev = sm;
     r->have_prev = 1;
     r->k++;
@@ -691,6 +715,7 @@ static smooth_out_t O;
 static aidnav_status_t smooth_deliver(run_t *r)
 {
     memset(&EM, 0, sizeof EM);
+    log_in_build = r->x.csv || r->x.sbet || r->x.fnv || r->x.geojson;
     SB.n = SB.i = 0;
     EM.log = r->log;
     ORIG.origin_deg[0] = r->origin_lat / DEG;

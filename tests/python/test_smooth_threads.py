@@ -218,15 +218,18 @@ def test_cross_cov_gives_the_same_rows_with_one_or_two_threads(tmp_path):
     assert got[1] == got[0]
 
 
-def test_side_file_cut_short_and_a_write_error_fail_in_the_order_of_the_outputs(tmp_path):
-    # --records over navd's records whose side file ends early: the build
-    # stage (side record, epochs; the calling thread) fails there, while the
-    # emit stage (encoding, writes; the output thread) may still be far
-    # behind it.  The failure reported is the first in the order of the
-    # outputs, as with one thread: the side file's when it comes before the
-    # output log's first 1 MB write, the write error (a file-size limit the
-    # store copy stays under) when that comes first, though the build met
-    # the end of the side file before the emit reached the write
+
+def test_side_file_cut_short_and_failing_outputs_fail_in_the_order_of_the_outputs(tmp_path):
+    # --records over navd's records whose side file ends early.  The build
+    # stage (side record, epochs: the calling thread) fails there, while the
+    # emit stage (the output thread: without exports the log's encoding and
+    # writes, with exports the exports) may still be far behind it.  The
+    # failure reported is the first in the order of the outputs, as with one
+    # thread: the side file's when it comes first; a write error of the log
+    # (a file-size limit the store copy stays under: at the log's first 1 MB
+    # write) or of the GeoJSON's vertices (their temporary on /dev/full: at
+    # its first 4 kB) when that comes first, though the build met the end of
+    # the side file before the emit reached the write
     import resource
     import signal
 
@@ -243,7 +246,7 @@ def test_side_file_cut_short_and_a_write_error_fail_in_the_order_of_the_outputs(
     rec = len(side) // 2400                     # 2400 epochs: 240 s at 10 Hz
     assert rec * 2400 == len(side)
     # 3 nav_t events per epoch of 199 B: the first 1 MB write after ~1756 epochs
-    first_write_epoch = (1 << 20) // (3 * 199)
+    after_first_write = (1 << 20) // (3 * 199) + 50
     limit = store + 100_000
     assert store < limit < 1 << 20
 
@@ -251,25 +254,36 @@ def test_side_file_cut_short_and_a_write_error_fail_in_the_order_of_the_outputs(
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
 
-    for keep, fsize, want in ((1000, False, "record 1000: cannot read the side file"),
-                              (1000, True, "record 1000: cannot read the side file"),
-                              (first_write_epoch + 50, False,
-                               f"record {first_write_epoch + 50}: cannot read the side file"),
-                              (first_write_epoch + 50, True, "o.lcmlog.partial: write error: File too large")):
+    side_err = "record {}: cannot read the side file"
+    cases = [  # (side records kept, output, file-size limit, the error)
+        (1000, "log", False, side_err.format(1000)),
+        (1000, "log", True, side_err.format(1000)),
+        (after_first_write, "log", False, side_err.format(after_first_write)),
+        (after_first_write, "log", True, "o.lcmlog.partial: write error: File too large"),
+        (after_first_write, "csv", True, "o.lcmlog.partial: write error: File too large"),
+        (20, "geojson", False, side_err.format(20)),
+        (1000, "geojson", False, "o.geojson.partial: write error (its vertices): No space left on device"),
+    ]
+    for keep, out, fsize, want in cases:
         rd = tmp_path / f"r{keep}"
         if not rd.exists():
             rd.mkdir()
-            (rd / "nav.store").write_bytes((tmp_path / "records" / "nav.store").read_bytes())
-            (rd / "navd.ckpt").write_bytes((tmp_path / "records" / "navd.ckpt").read_bytes())
+            for f in ("nav.store", "navd.ckpt"):
+                (rd / f).write_bytes((tmp_path / "records" / f).read_bytes())
             (rd / "nav.side").write_bytes(side[:keep * rec])
         got = []
         for n in (1, 2):
-            d = tmp_path / f"o{keep}-{int(fsize)}-{n}"
+            d = tmp_path / f"o{keep}-{out}-{int(fsize)}-{n}"
             d.mkdir()
-            p = run([SMOOTH, "--records", rd, "-o", d / "o.lcmlog", "--csv", d / "o.csv", "--threads", n],
-                    preexec_fn=limited if fsize else None)
+            args = [SMOOTH, "--records", rd, "-o", d / "o.lcmlog", "--threads", n]
+            if out == "csv":
+                args += ["--csv", d / "o.csv"]
+            if out == "geojson":
+                (d / "o.geojson.partial.v").symlink_to("/dev/full")
+                args += ["--csv", d / "o.csv", "--geojson", d / "o.geojson"]
+            p = run(args, preexec_fn=limited if fsize else None)
             assert p.returncode == 1, p.stderr
             assert list(d.iterdir()) == []
             got.append(p.stderr.replace(str(d), "D"))
-        assert got[0] == got[1], (keep, fsize)
-        assert want in got[0] and len(got[0].splitlines()) == 1, (keep, fsize, got[0])
+        assert got[0] == got[1], (keep, out, fsize)
+        assert want in got[0] and len(got[0].splitlines()) == 1, (keep, out, fsize, got[0])
