@@ -1,6 +1,6 @@
 /*
- * smooth_pipe.h — aidnav-smooth's input stage in a thread of its own
- * (issue 17).
+ * smooth_pipe.h — aidnav-smooth's input stage in a thread of its own, and
+ * the outputs of its backward pass split over two threads (issue 17).
  *
  * The feed: a reader thread runs the whole input stage (smooth_merge_next:
  * read, resynchronise, decode, judge, reorder) and hands the samples to the
@@ -90,48 +90,52 @@ void smooth_feed_stop(smooth_feed_t *f);
  * aidnav_smooth (the core, in the calling thread) delivers the smoothed
  * solutions in time order to smooth_out_put.  Their outputs are made in two
  * stages, one per thread (issue 17: before, one output thread did all of it
- * and was busy all the time while the calling thread, re-reading the
- * core's records, was busy a quarter of it):
+ * and was busy all the time, while the calling thread, re-reading the
+ * core's records, was busy about a quarter of it):
  *
  *   build (the calling thread, inside smooth_out_put): everything that
  *     follows the order of the solutions and its state: the side record,
  *     the epochs (dead reckoning, filtered, smoothed, the grid's), the
- *     flags, the held-depth bookkeeping, the progress line.  It hands each
- *     output epoch on as an item: smooth_out_next gives the slot, the epoch
- *     is built in place (no copy), smooth_out_push sends it.  The dead
- *     reckoning's and the filtered epoch's nav_t (2 of every 3 events) it
- *     encodes itself, into the item (the payload, without the event
- *     header): their epochs are needed for nothing else.
- *   emit (the output thread): each item in the order pushed: the smoothed
- *     epochs' nav_t and encoding, every event's header with the log's event
- *     number, the 1 MB writes, the exports (smooth_export_epoch).  The
- *     events are flushed exactly as with one thread (same buffer, same
- *     flush points, same write sizes), so the bytes, and which write fails
- *     first, are the same.
- * The split follows the per-thread profile of the 6 h mission (perf, 2
- * cores): the calling thread's share of the delivery (re-reading the
- * core's records) is about a third of the outputs' work, the writes'
- * kernel time is the output thread's and cannot move; the encoding of two
- * events in three moved over balances the two.  The ring's cache lines
- * pass from one core to the other and back: smooth_out_next prefetches the
- * lines of the item a few ahead for writing (without it the build stalls
- * on every store when the ring is full, as with the exports).
+ *     flags, the held-depth bookkeeping, the progress line; it hands the
+ *     output on as items (smooth_out_next gives the slot, built in place;
+ *     smooth_out_push sends it).
+ *   emit (the output thread): each item in the order pushed.
+ *
+ * What each stage does is the caller's choice (aidnav_smooth.c), made from
+ * the per-thread profile of the 6 h mission (perf, 2 cores; the writes'
+ * kernel time stays with whichever thread writes a file):
+ *   - no exports: build also encodes the dead reckoning's and the filtered
+ *     nav_t (2 events in 3) into the item (the payload: their epochs serve
+ *     nothing else); emit encodes the smoothed ones, puts every event's
+ *     header with the log's event number and does the 1 MB writes.  The two
+ *     threads' delivery work about equal (~55 ms each; before, 126 ms in the
+ *     output thread, 44 in the calling one).
+ *   - with exports (CSV, SBET, fnv, GeoJSON: their text and writes as much
+ *     work as all the rest): build writes the output log itself, emit gets
+ *     the smoothed epochs for the exports only.
+ * Either way the log's events are encoded and flushed exactly as with one
+ * thread (one buffer, the same flush points and write sizes), so the bytes,
+ * and which write fails first, are the same.
  *
  * The items travel through a bounded ring (SMOOTH_OUT_CHUNKS chunks of
  * SMOOTH_OUT_CHUNK items, about 0.8 MB inside smooth_out_t: allocate it
  * statically); nothing grows with the mission.  A grid (--rate) may give
  * any number of items for one solution: a chunk is published whenever it
- * is full, in the middle of a solution too.
+ * is full, in the middle of a solution too.  The ring's cache lines pass
+ * from one core to the other and back: smooth_out_next prefetches the lines
+ * of the item a few ahead for writing (without it, with the ring full, the
+ * build stalled on its stores: 5x its time with the exports).
  *
- * Failures, in the order of the items, whichever stage has them: emit's
+ * Failures, in the order of the outputs, whichever stage has them: emit's
  * first nonzero return stops the emits (the rest of the ring is drained
  * unseen); build sees it at its next publish and smooth_out_put returns
  * nonzero (aidnav_smooth then AIDNAV_E_CALLBACK).  build's nonzero return
- * (the side file unreadable, say) stops the build at once (smooth_out_put
- * returns nonzero) and travels after the items it had pushed: if every
- * one of them is emitted without failure, smooth_out_finish returns
- * build's code, else emit's.  So the failure reported is the first in the
- * order of the outputs, as with one thread; build and emit keep their
+ * (the side file unreadable; a write of the log, when build writes it)
+ * stops the build at once (smooth_out_put returns nonzero) and travels
+ * after the items it had pushed: if every one of them is emitted without
+ * failure, smooth_out_finish returns build's code, else emit's.  So the
+ * failure reported is the first in the order of the outputs, as with one
+ * thread, though build runs up to a ring ahead; build and emit keep their
  * error texts apart (different return codes say whose it is).
  *
  * threads == 1: no thread; smooth_out_push calls emit on the item at once
