@@ -441,7 +441,10 @@ typedef char nav_fits_an_item[SMOOTH_NAV_SIZE <= sizeof(((smooth_out_item_t *)0)
 /* The build stage's encoding of epoch e as the nav_t of kind `kind` into
  * the item (smooth_encode_nav's layout; else the epoch itself, for
  * write_nav to encode with lcm-gen's encoder). */
-static void encode_nav_item(smooth_out_item_t *it, int kind, const smooth_epoch_t *e)
+#if defined(__GNUC__)
+__attribute__((always_inline))
+#endif
+static inline void encode_nav_item(smooth_out_item_t *it, int kind, const smooth_epoch_t *e)
 {
     it->kind = kind;
     if (nav_direct) {
@@ -575,7 +578,10 @@ static int on_smoothed_emit(void *ctx, const smooth_out_item_t *it)
 
 /* One output epoch of the build stage, nav_t kind `kind`: 0; BUILD_FAILED
  * (its own write failed: build_err); 1 (the emit stage has failed). */
-static int put_epoch(run_t *r, smooth_out_t *o, int kind, const smooth_epoch_t *e)
+#if defined(__GNUC__)
+__attribute__((always_inline))     /* kind a constant at every call */
+#endif
+static inline int put_epoch(run_t *r, smooth_out_t *o, int kind, const smooth_epoch_t *e)
 {
     static const char *const ch[3] = {"NAV_DEADRECKON", "NAV_FILTERED", "NAV_SMOOTHED"};
     smooth_out_item_t *it;
