@@ -546,10 +546,11 @@ static void held_run_end(run_t *r, int64_t t)
 /* The two stages of the outputs of the backward pass (smooth_pipe.h): the
  * build of each smoothed solution's epochs (the calling thread: the side
  * record, the epochs, the flags, the grid, the held depths, the progress)
- * and their emit (the output thread, unless --threads 1: nav_t, encoding,
- * writes, exports).  The build's own failures have their text in
- * build_err (the output thread may be writing r->err meanwhile) and return
- * BUILD_FAILED; the emit's have it in r->err and return 1. */
+ * and their emit (the output thread, unless --threads 1: the rest of the
+ * encoding and writing, see log_in_build).  The build's own failures have
+ * their text in build_err (the output thread may be writing r->err
+ * meanwhile) and return BUILD_FAILED; the emit's have it in r->err and
+ * return 1. */
 #define BUILD_FAILED 2
 #define ITEM_EXPORT 3              /* an item only for the exports (the smoothed epoch) */
 /* With exports (their text and writes the most work of the emit stage), the
@@ -711,11 +712,11 @@ static int on_smoothed_build(void *ctx, smooth_out_t *o, const aidnav_solution_t
 
 /* The backward pass: aidnav_smooth (through smooth_xcov_smooth: with
  * --cross-cov its hook, in this thread, during the RTS pass, before any
- * solution is delivered), each solution's epochs built in this thread and
- * emitted (encoding and writing of every output) in an output thread of its
- * own unless --threads 1 (smooth_pipe.h).  Its status; AIDNAV_E_CALLBACK
- * with r->err when an output failed (r->xc.err when the cross-covariance
- * did). */
+ * solution is delivered), each solution's epochs built in this thread,
+ * their encoding and writing shared between this thread and an output
+ * thread of its own unless --threads 1 (smooth_pipe.h: who does what, with
+ * and without exports).  Its status; AIDNAV_E_CALLBACK with r->err when an
+ * output failed (r->xc.err when the cross-covariance did). */
 static smooth_out_t O;
 
 static aidnav_status_t smooth_deliver(run_t *r)
