@@ -556,7 +556,9 @@ static void held_run_end(run_t *r, int64_t t)
 /* With exports (their text and writes the most work of the emit stage), the
  * build stage writes the output log itself (the same write_nav, flushes,
  * sizes) and hands the emit stage the smoothed epochs for the exports only;
- * without, it encodes 2 events in 3 and the emit stage writes (smooth_pipe.h). */
+ * without, it encodes 2 events in 3 and the emit stage writes (smooth_pipe.h).
+ * --threads 1: the log as with exports (write_nav straight to the buffer, no
+ * item in between: the calls of the one-thread program before the split). */
 static int log_in_build;
 static char build_err[ERRLEN];
 
@@ -722,7 +724,7 @@ static smooth_out_t O;
 static aidnav_status_t smooth_deliver(run_t *r)
 {
     memset(&EM, 0, sizeof EM);
-    log_in_build = r->x.csv || r->x.sbet || r->x.fnv || r->x.geojson;
+    log_in_build = r->x.csv || r->x.sbet || r->x.fnv || r->x.geojson || r->threads < 2;
     SB.n = SB.i = 0;
     EM.log = r->log;
     ORIG.origin_deg[0] = r->origin_lat / DEG;
