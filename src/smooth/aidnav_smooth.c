@@ -270,7 +270,9 @@ static int die_usage(const char *msg)
     return 2;
 }
 
-/* The nav_t of epoch e; origin_deg: the run's origin in degrees.  Inline
+/* The nav_t of epoch e; origin_deg: the run's origin in degrees.  Every
+ * field smooth_encode_nav reads is set, nothing else (lcm-gen's encoder,
+ * which would read any other, gets a zeroed nav_t: encode_lcmgen).  Inline
  * always: where the nav_t is a local encoded at once (smooth_encode_nav,
  * inline too) the compiler then writes the fields straight to the buffer. */
 #if defined(__GNUC__)
@@ -279,7 +281,6 @@ __attribute__((always_inline))
 static inline void fill_nav(aidnav_nav_t *m, const double origin_deg[2], int8_t kind,
                      const smooth_epoch_t *e)
 {
-    memset(m, 0, sizeof *m);
     m->utime = e->utime;
     m->kind = kind;
     m->latitude_deg = e->latitude / DEG;
@@ -371,6 +372,7 @@ __attribute__((noinline))
 static int encode_lcmgen(uint8_t *p, int8_t kind, const smooth_epoch_t *e)
 {
     aidnav_nav_t m;
+    memset(&m, 0, sizeof m);
     fill_nav(&m, ORIG.origin_deg, kind, e);
     return aidnav_nav_t_encode(p, 0, 256, &m);
 }
@@ -459,35 +461,36 @@ static inline void encode_nav_item(smooth_out_item_t *it, int kind, const smooth
 #define WRITE_NAV(r, err, ch, kind, e) write_nav(r, err, ch, sizeof ch - 1, kind, e)
 
 /* Epoch from the filtered solution (+ side) or the dead reckoning. */
+/* (Every field stored once, not a memset over the struct first and the
+ * fields after it: the string stores were a fifth of the build stage.) */
 static void epoch_from_solution(smooth_epoch_t *e, const aidnav_solution_t *s,
                                 const side_rec_t *sd)
 {
-    memset(e, 0, sizeof *e);
-    e->utime = s->utime;
-    e->latitude = s->latitude;
-    e->longitude = s->longitude;
-    e->depth = sd->dr.depth;
-    e->north = s->north;
-    e->east = s->east;
-    e->heading = s->heading;
-    e->roll = sd->dr.roll;
-    e->pitch = sd->dr.pitch;
-    e->velocity[0] = sd->dr.velocity_north;
-    e->velocity[1] = sd->dr.velocity_east;
-    for (int i = 0; i < 3; i++) e->rate[i] = sd->rate[i];
-    e->sigma_north = s->sigma_north;
-    e->sigma_east = s->sigma_east;
-    e->sigma_heading = s->sigma_heading;
-    e->compass_error = s->compass_error;
-    e->gyro_error = s->gyro_error;
-    e->fix_error_north = s->fix_error_north;
-    e->fix_error_east = s->fix_error_east;
-    e->flags = s->flags;
+    *e = (smooth_epoch_t){
+        .utime = s->utime,
+        .latitude = s->latitude,
+        .longitude = s->longitude,
+        .depth = sd->dr.depth,
+        .north = s->north,
+        .east = s->east,
+        .heading = s->heading,
+        .roll = sd->dr.roll,
+        .pitch = sd->dr.pitch,
+        .velocity = {sd->dr.velocity_north, sd->dr.velocity_east, 0.0},
+        .rate = {sd->rate[0], sd->rate[1], sd->rate[2]},
+        .sigma_north = s->sigma_north,
+        .sigma_east = s->sigma_east,
+        .sigma_heading = s->sigma_heading,
+        .compass_error = s->compass_error,
+        .gyro_error = s->gyro_error,
+        .fix_error_north = s->fix_error_north,
+        .fix_error_east = s->fix_error_east,
+        .flags = s->flags,
+    };
 }
 
 static void epoch_from_dr(smooth_epoch_t *e, const side_rec_t *sd)
 {
-    memset(e, 0, sizeof *e);
     e->utime = sd->dr.utime;
     e->latitude = sd->dr.latitude;
     e->longitude = sd->dr.longitude;
@@ -497,7 +500,10 @@ static void epoch_from_dr(smooth_epoch_t *e, const side_rec_t *sd)
     e->heading = sd->dr.heading_compass;   /* the heading p_DR is integrated with */
     e->roll = sd->dr.roll;
     e->pitch = sd->dr.pitch;
-    e->flags = sd->dr.flags & ~SMOOTH_SIDE_NO_DEPTH;   /* sigmas 0: not estimated */
+    for (int i = 0; i < 3; i++) e->velocity[i] = e->rate[i] = 0.0;
+    e->sigma_north = e->sigma_east = e->sigma_heading = 0.0;   /* not estimated */
+    e->compass_error = e->gyro_error = e->fix_error_north = e->fix_error_east = 0.0;
+    e->flags = sd->dr.flags & ~SMOOTH_SIDE_NO_DEPTH;
 }
 
 static void interpolate(const run_t *r, const smooth_epoch_t *a, const smooth_epoch_t *b,
