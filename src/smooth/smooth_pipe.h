@@ -108,8 +108,10 @@ void smooth_feed_stop(smooth_feed_t *f);
  *     nav_t (2 events in 3) into the item (the payload: their epochs serve
  *     nothing else); emit encodes the smoothed ones, puts every event's
  *     header with the log's event number and does the 1 MB writes.  The two
- *     threads' delivery work about equal (~55 ms each; before, 126 ms in the
- *     output thread, 44 in the calling one).
+ *     threads then both busy through the delivery (6 h mission, perf at
+ *     4 kHz, medians of 5 runs on a shared 2-core machine: the delivery
+ *     145 -> 104 ms; output thread 522 -> 306 samples, calling thread
+ *     208 -> 330, its share including the temporaries' removal after it).
  *   - with exports (CSV, SBET, fnv, GeoJSON: their text and writes as much
  *     work as all the rest): build writes the output log itself, emit gets
  *     the smoothed epochs for the exports only.
