@@ -51,24 +51,33 @@ typedef struct {
     smooth_sample_t s[SMOOTH_FEED_CHUNK];
 } smooth_feed_chunk_t;
 
+/* The two threads' fields on cache lines of their own: the filter thread
+ * touches its side on every sample, the reader thread its own on every
+ * sample; sharing one line made each sample a cache-line transfer between
+ * the cores (false sharing: half of smooth_feed_next's time, perf). */
+#define SMOOTH_FEED_LINE 64
+
 typedef struct {
+    /* set by smooth_feed_start, then read only */
     smooth_merge_t *m;
-    int threaded, running, ended, end_rr;
+    int threaded, running;
+    pthread_t thread;
+    /* consumer side (the filter thread) */
+    _Alignas(SMOOTH_FEED_LINE) smooth_feed_chunk_t *cc;   /* the chunk being read (NULL: take the next) */
+    uint32_t ci, cm;
+    int ended, end_rr;
     uint64_t used[SK_N];               /* samples handed out per kind (= m->used meanwhile) */
     double progress;
-    /* the ring: chunks [head, head + count) are filled, the others free */
-    pthread_t thread;
-    pthread_mutex_t mu;
+    /* producer side (the reader thread) */
+    _Alignas(SMOOTH_FEED_LINE) smooth_feed_chunk_t *pc;   /* the chunk being filled (NULL: stopped) */
+    uint32_t ptail;
+    /* the ring: chunks [head, head + count) are filled, the others free
+     * (under mu; touched once per chunk) */
+    _Alignas(SMOOTH_FEED_LINE) pthread_mutex_t mu;
     pthread_cond_t filled, freed;
     uint32_t head, count;
     int stop;
-    /* producer side (the reader thread) */
-    smooth_feed_chunk_t *pc;           /* the chunk being filled (NULL: stopped) */
-    uint32_t ptail;
-    /* consumer side (the filter thread) */
-    smooth_feed_chunk_t *cc;           /* the chunk being read (NULL: take the next) */
-    uint32_t ci, cm;
-    smooth_feed_chunk_t ring[SMOOTH_FEED_CHUNKS];
+    _Alignas(SMOOTH_FEED_LINE) smooth_feed_chunk_t ring[SMOOTH_FEED_CHUNKS];
 } smooth_feed_t;
 
 /* Start handing out m's samples (m opened, its options set): threads 1 or 2.
