@@ -80,12 +80,23 @@ static int channel_printable(const uint8_t *q, uint32_t c)
     const uint64_t ones = 0x0101010101010101u, high = 0x8080808080808080u;
     uint64_t bad = 0, x;
     uint32_t i = 0;
+    /* a byte below 0x20 | a byte above 0x7e (exact as a whole: a carry can
+     * flag a printable byte only beside a byte 0xff, itself flagged) */
+#define UNPRINTABLE(x) (((x - ones * 0x20) & ~x & high) | (((x + ones * (0x7f - 0x7e)) | x) & high))
     for (; i + 8 <= c; i += 8) {
         memcpy(&x, q + i, 8);
-        /* a byte below 0x20 | a byte above 0x7e */
-        bad |= ((x - ones * 0x20) & ~x & high) | (((x + ones * (0x7f - 0x7e)) | x) & high);
+        bad |= UNPRINTABLE(x);
     }
-    for (; i < c; i++) bad |= (uint64_t)(q[i] < 0x20 || q[i] > 0x7e);
+    if (i < c) {
+        if (c >= 8) {
+            memcpy(&x, q + c - 8, 8);      /* the last 8 bytes (again, in part) */
+        } else {
+            x = ones * 0x20;               /* the name, padded with spaces */
+            memcpy(&x, q, c);
+        }
+        bad |= UNPRINTABLE(x);
+    }
+#undef UNPRINTABLE
     return bad == 0;
 }
 
@@ -217,6 +228,9 @@ static int chained_inside(lcmlog_t *lg, const uint8_t *p, uint32_t n, uint64_t f
         if (!c) break;
         i = (uint64_t)(c - p);
         uint32_t c2, d2;
+        /* no sync word here: check_header would say so (the common case,
+         * a data byte 0xED) */
+        if (n - i < 4 || be32(p + i) != LCMLOG_SYNC) continue;
         if (check_header(p + i, (uint32_t)(n - i), &c2, &d2, NULL, 0)) continue;
         int r = plausible_at(lg, from + i + LCMLOG_HEADER + c2 + d2, NULL, 0);
         if (r < 0) return -1;
@@ -346,7 +360,8 @@ int lcmlog_next(lcmlog_t *lg, lcmlog_event_t *ev)
                 lg->checked_at = off + total + 1u;   /* as plausible_at sets it */
                 lg->checked_cl = c2;
                 lg->checked_dl = d2;
-                if (dl > 0)
+                /* no byte 0xED in the data: no header can start inside */
+                if (dl > 0 && memchr(p + LCMLOG_HEADER + cl, 0xED, dl))
                     r = chained_inside(lg, p + LCMLOG_HEADER + cl, avail - LCMLOG_HEADER - cl,
                                        off + LCMLOG_HEADER + cl, off + total, &at) == 0;
                 else
