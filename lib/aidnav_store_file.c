@@ -158,11 +158,42 @@ int aidnav_file_open(aidnav_file_t *fs, const char *path,
     return 0;
 }
 
+void aidnav_file_set_io(aidnav_file_t *fs, const aidnav_file_io_t *io)
+{
+    if (io && io->write && io->barrier) fs->io = *io;
+    else memset(&fs->io, 0, sizeof fs->io);
+}
+
+/* A failure of the caller's I/O (aidnav_file_io_t) as the store's error. */
+static int io_fail(aidnav_file_t *fs, const aidnav_file_ioerr_t *e)
+{
+    const uint64_t rec = e->offset >= AIDNAV_FILE_HEADER_SIZE
+        ? (e->offset - AIDNAV_FILE_HEADER_SIZE) / fs->hdr.record_size : 0;
+    return fail(fs, "write failed at record %llu: %s", (unsigned long long)rec,
+                e->errnum ? strerror(e->errnum) : "short write");
+}
+
+/* The caller's writes overlapping [off, off + len) complete (no-op with stdio). */
+static int io_barrier(aidnav_file_t *fs, uint64_t off, uint64_t len)
+{
+    aidnav_file_ioerr_t e = {0, 0};
+    if (!fs->io.barrier || fs->io.barrier(fs->io.ctx, fs->f, off, len, &e) == 0) return 0;
+    return io_fail(fs, &e);
+}
+
 /* Write back block b if it holds changes. */
 static int flush_block(aidnav_file_t *fs, aidnav_file_block_t *b)
 {
     const size_t rs = fs->hdr.record_size;
     if (!b->dirty || b->n == 0) return 0;
+    if (fs->io.write) {
+        aidnav_file_ioerr_t e = {0, 0};
+        if (fs->io.write(fs->io.ctx, fs->f, b->buf, rs * b->n,
+                         AIDNAV_FILE_HEADER_SIZE + b->first * rs, &e) != 0)
+            return io_fail(fs, &e);
+        b->dirty = 0;
+        return 0;
+    }
     if (fseek(fs->f, (long)(AIDNAV_FILE_HEADER_SIZE + b->first * rs), SEEK_SET) != 0 ||
         fwrite(b->buf, rs, b->n, fs->f) != b->n)
         return fail(fs, "write failed at record %llu: %s",
@@ -196,6 +227,7 @@ static aidnav_file_block_t *load_block(aidnav_file_t *fs, uint64_t k)
     b->first = first;
     b->n = 0;
     if (n) {
+        if (io_barrier(fs, AIDNAV_FILE_HEADER_SIZE + first * rs, n * rs) != 0) return NULL;
         if (fseek(fs->f, (long)(AIDNAV_FILE_HEADER_SIZE + first * rs), SEEK_SET) != 0 ||
             fread(b->buf, rs, (size_t)n, fs->f) != n) {
             fail(fs, "read failed at record %llu (file truncated?)", (unsigned long long)first);
@@ -290,6 +322,14 @@ int aidnav_file_close(aidnav_file_t *fs)
     int rc = 0;
     if (!fs->f) return fail(fs, "not open");
     if (flush_block(fs, &fs->blk[0]) != 0 || flush_block(fs, &fs->blk[1]) != 0) rc = -1;
+    /* the caller's writes complete: a failure of theirs is the first error,
+     * and nothing of f is theirs any more (aidnav_file_io_t) */
+    if (fs->io.barrier) {
+        aidnav_file_ioerr_t e = {0, 0};
+        if (fs->io.barrier(fs->io.ctx, fs->f, 0, UINT64_MAX, &e) != 0 && rc == 0)
+            rc = io_fail(fs, &e);
+        memset(&fs->io, 0, sizeof fs->io);
+    }
     fs->hdr.count = fs->count;
     if (fs->hdr.state == 0) fs->hdr.state = 1;
     encode_header(&fs->hdr, b);

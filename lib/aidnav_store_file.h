@@ -73,8 +73,56 @@ typedef struct {
     int dirty;
 } aidnav_file_block_t;
 
+/*
+ * Caller I/O (optional; aidnav_file_set_io).  By default the store writes
+ * its blocks itself with stdio, in the calling thread.  A caller may take
+ * the block WRITES instead (e.g. to a writer thread, so that the filter
+ * thread does not wait for write(2)); the store still does everything else
+ * itself with stdio (header, reads, close), and stays C99 with no thread,
+ * heap or global of its own:
+ *
+ *   write(ctx, f, buf, len, offset, err)
+ *       called for every block written back (a dirty block evicted, or at
+ *       close): len bytes at byte `offset` of the store's file f (the FILE
+ *       the store opened; a POSIX caller writes with pwrite(fileno(f), ...)
+ *       and must not move or use the FILE itself).  buf is the store's
+ *       block buffer, valid only during the call: copy it.  The write may
+ *       complete later, but the caller's writes must reach the file in the
+ *       order they were handed over.  0, or -1 when this write or an
+ *       earlier one handed over failed: *err says which (its offset, as
+ *       passed) and why (errnum, an errno value; 0: unknown/short write).
+ *   barrier(ctx, f, offset, len, err)
+ *       called before the store reads bytes [offset, offset + len) of f:
+ *       every write handed over that overlaps them must be complete when it
+ *       returns (a caller may simply wait for all of them).  Called with
+ *       offset 0, len UINT64_MAX at aidnav_file_close, before the header is
+ *       written and f closed: afterwards the caller must hold nothing of f.
+ *       0, or -1 as write (the first failure, if any, of every write handed
+ *       over so far; a write failure is reported again by later calls).
+ *
+ * A failure either returns becomes the store's error, as its own would:
+ * the storage call fails (lkf/aidnav report a storage error) and
+ * aidnav_file_error says "path: write failed at record K: reason", K the
+ * first record of the block whose write failed.  So an asynchronous write
+ * error surfaces at the next store call that writes back or reads a block,
+ * or at aidnav_file_close, whichever comes first.
+ */
+typedef struct {
+    uint64_t offset;               /* byte offset of the write that failed */
+    int errnum;                    /* its errno value (0: unknown, a short write) */
+} aidnav_file_ioerr_t;
+
+typedef struct {
+    void *ctx;
+    int (*write)(void *ctx, FILE *f, const void *buf, size_t len, uint64_t offset,
+                 aidnav_file_ioerr_t *err);
+    int (*barrier)(void *ctx, FILE *f, uint64_t offset, uint64_t len,
+                   aidnav_file_ioerr_t *err);
+} aidnav_file_io_t;
+
 typedef struct {
     FILE *f;
+    aidnav_file_io_t io;           /* io.write NULL: stdio (the default) */
     aidnav_file_header_t hdr;
     uint64_t count;                /* records in the file (highest k + 1) */
     int cur;                       /* blk[cur]: the block used last */
@@ -91,6 +139,11 @@ int aidnav_file_create(aidnav_file_t *fs, const char *path,
  * NULL its record_size, n, user_bytes and config_hash must match. 0 or -1. */
 int aidnav_file_open(aidnav_file_t *fs, const char *path,
                      const aidnav_file_header_t *expect);
+/* Give the block writes to the caller (see aidnav_file_io_t above): after
+ * aidnav_file_create or aidnav_file_open (each resets the store to stdio),
+ * before the first record is used.  io NULL: back to stdio (only when no
+ * write is outstanding).  Both functions must be set. */
+void aidnav_file_set_io(aidnav_file_t *fs, const aidnav_file_io_t *io);
 /* Set the header state / metadata (written at close). */
 void aidnav_file_set_state(aidnav_file_t *fs, uint32_t state);
 void aidnav_file_set_meta(aidnav_file_t *fs, const void *meta, size_t size);

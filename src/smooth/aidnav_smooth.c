@@ -244,6 +244,14 @@ typedef struct {
  * (smooth_pipe.h). */
 static smooth_feed_t F;
 
+/* The forward pass's file writes (the store's block flushes, the side
+ * records), in a writer thread unless --threads 1 (smooth_pipe.h): started
+ * with a segment's files, stopped at the end of the pass or on failure.
+ * The store and side files are read (the RTS pass, the delivery) only
+ * after its barrier: the store calls it itself through its hook. */
+static smooth_wr_t W;
+enum { WR_STORE, WR_SIDE };
+
 static double now_s(void)
 {
     struct timespec ts;
@@ -596,6 +604,7 @@ static int fail(run_t *r, smooth_merge_t *m, int keep, const char *msg)
     smooth_export_abort(&r->x);
     smooth_xcov_abort(&r->xc);
     if (r->fs.f) aidnav_file_close(&r->fs);
+    smooth_wr_stop(&W);            /* the side file complete (--keep-storage) and ours again */
     cleanup_temp(r, keep);
     if (m) smooth_merge_close(m);
     return 1;
@@ -984,12 +993,24 @@ static int segment_open(run_t *r, smooth_merge_t *m)
     snprintf(r->store_path, sizeof r->store_path, "%s.store.tmp", r->out);
     snprintf(r->side_path, sizeof r->side_path, "%s.side.tmp", r->out);
     snprintf(r->side_name, sizeof r->side_name, "%s", r->side_path);
+    if (r->threads > 1 && !W.started && smooth_wr_start(&W, r->threads, msg, sizeof msg) != 0)
+        return fail(r, m, r->keep, msg);
     if (aidnav_file_create(&r->fs, r->store_path, &hdr) != 0) {
         snprintf(msg, sizeof msg, "%s", aidnav_file_error(&r->fs));
         r->store_path[0] = 0;
         return fail(r, m, r->keep, msg);
     }
-    if (r->side) fclose(r->side);
+    if (W.started) {               /* the block flushes to the writer thread */
+        smooth_wr_open(&W, WR_STORE, fileno(r->fs.f), 0);
+        const aidnav_file_io_t io = smooth_wr_store_io(&W, WR_STORE);
+        aidnav_file_set_io(&r->fs, &io);
+    }
+    if (r->side) {
+        /* (the side file of a segment only detected or never initialised:
+         * its writes complete before it is closed) */
+        if (W.started) smooth_wr_barrier(&W, WR_SIDE, 0, UINT64_MAX);
+        fclose(r->side);
+    }
     r->side = fopen(r->side_path, "w+b");
     if (!r->side) {
         snprintf(msg, sizeof msg, "%s: cannot create: %s", r->side_path, strerror(errno));
@@ -998,6 +1019,7 @@ static int segment_open(run_t *r, smooth_merge_t *m)
     }
     static char sidebuf[1 << 20];
     setvbuf(r->side, sidebuf, _IOFBF, sizeof sidebuf);
+    if (W.started) smooth_wr_open(&W, WR_SIDE, fileno(r->side), 0);
     lkf_storage_t store = aidnav_file_storage(&r->fs);
     if (aidnav_init(&r->nav, &r->cfg.nav, &store) != AIDNAV_OK)
         return fail(r, m, r->keep, "configuration refused by the navigator");
@@ -1089,6 +1111,23 @@ static void note_gap(run_t *r, int64_t t0, int64_t t1)
     }
 }
 
+/* One side record to the side file: batched to the writer thread, or
+ * fwrite (--threads 1).  0, or -1 (side_error says why). */
+static int side_put(run_t *r, const side_rec_t *sd)
+{
+    if (W.started) return smooth_wr_append(&W, WR_SIDE, sd, sizeof *sd);
+    return fwrite(sd, sizeof *sd, 1, r->side) == 1 ? 0 : -1;
+}
+
+/* "SIDE: write error: reason" after a failed side_put (errno) or barrier. */
+static void side_error(const run_t *r, char *msg, size_t n)
+{
+    int e = errno, we;
+    uint64_t off;
+    if (W.started && smooth_wr_error(&W, WR_SIDE, &off, &we)) e = we;
+    snprintf(msg, n, "%s: write error: %s", r->side_path, e ? strerror(e) : "short write");
+}
+
 /*
  * The forward pass of one segment: 0 at the end of the input, 1 when a gap
  * longer than max_gap ended the segment (*carry holds the sample after it),
@@ -1168,9 +1207,9 @@ static int forward(run_t *r, smooth_merge_t *m, smooth_sample_t *carry, int *hav
             for (int i = 0; i < 3; i++) rate_held[i] = s.u.att.rate[i];
         uint64_t now = aidnav_epoch_count(&r->nav);
         if (now > steps) {
-            if (have_pending && fwrite(&pending, sizeof pending, 1, r->side) != 1) {
+            if (have_pending && side_put(r, &pending) != 0) {
                 char msg[1400];
-                snprintf(msg, sizeof msg, "%s: write error: %s", r->side_path, strerror(errno));
+                side_error(r, msg, sizeof msg);
                 return fail(r, m, r->keep, msg), -1;
             }
             snapshot(&r->nav, rate_held, &pending);
@@ -1190,9 +1229,9 @@ static int forward(run_t *r, smooth_merge_t *m, smooth_sample_t *carry, int *hav
         }
     }
     if (!ended && rr < 0) return fail(r, m, r->keep, m->err), -1;
-    if (have_pending && fwrite(&pending, sizeof pending, 1, r->side) != 1) {
+    if (have_pending && side_put(r, &pending) != 0) {
         char msg[1400];
-        snprintf(msg, sizeof msg, "%s: write error: %s", r->side_path, strerror(errno));
+        side_error(r, msg, sizeof msg);
         return fail(r, m, r->keep, msg), -1;
     }
     r->t_fwd += now_s() - t0;
@@ -1248,8 +1287,11 @@ static int segment_close(run_t *r, smooth_merge_t *m, int detect_only, int64_t g
         return 0;
     }
     r->nrec = aidnav_epoch_count(&r->nav);
-    if (fflush(r->side) != 0 || fseek(r->side, 0, SEEK_SET) != 0) {
-        snprintf(msg, sizeof msg, "%s: write error: %s", r->side_path, strerror(errno));
+    /* the side records on the file before they are read (on_smoothed) */
+    errno = 0;
+    if ((W.started && smooth_wr_barrier(&W, WR_SIDE, 0, UINT64_MAX) != 0) ||
+        fflush(r->side) != 0 || fseek(r->side, 0, SEEK_SET) != 0) {
+        side_error(r, msg, sizeof msg);
         return fail(r, m, r->keep, msg);
     }
     if (outputs_open(r, m) != 0) return 1;
@@ -1345,6 +1387,7 @@ static int run_pass(run_t *r, smooth_merge_t *m, int detect_only)
         if (segment_close(r, m, detect_only,
                           rr ? carry.utime - t_prev_sample : 0) != 0) return 1;
     } while (rr == 1);
+    smooth_wr_stop(&W);            /* (every file of the pass closed: nothing queued) */
     if (detect_only) smooth_merge_close(m);
     return 0;
 }

@@ -1,11 +1,14 @@
 /*
- * smooth_pipe.c — the reader thread of aidnav-smooth (smooth_pipe.h).
+ * smooth_pipe.c — aidnav-smooth's threads (smooth_pipe.h): the reader, the
+ * output thread and the writer of the forward pass's files.
  */
 #include "smooth_pipe.h"
 
+#include <errno.h>
 #include <signal.h>
 #include <stdio.h>
 #include <string.h>
+#include <unistd.h>
 
 /* ---- the ring ------------------------------------------------------------ */
 
@@ -291,4 +294,294 @@ int smooth_out_finish(smooth_out_t *o)
     pthread_cond_destroy(&o->filled);
     pthread_cond_destroy(&o->freed);
     return o->result;
+}
+
+/* ---- the file writes of the forward pass --------------------------------- */
+
+/* Write job j from buffer b: 0, or -1 with *errnum (0: a short write). */
+static int wr_write(const smooth_wr_job_t *j, const uint8_t *b, int *errnum)
+{
+    size_t done = 0;
+    while (done < j->len) {
+        const ssize_t n = pwrite(j->fd, b + done, j->len - done, (off_t)(j->off + done));
+        if (n < 0 && errno == EINTR) continue;
+        if (n <= 0) {
+            *errnum = n < 0 ? errno : 0;
+            return -1;
+        }
+        done += (size_t)n;
+    }
+    return 0;
+}
+
+/* The queue's front job written (or dropped: its stream failed), then
+ * freed; called with mu held, returns with it held. */
+static void wr_do_front(smooth_wr_t *w)
+{
+    const uint32_t ji = w->q[w->qhead];
+    const smooth_wr_job_t *j = &w->job[ji];
+    smooth_wr_stream_t *st = &w->st[j->stream];
+    const int skip = st->failed;
+    int errnum = 0, rc = 0;
+    if (w->threaded) pthread_mutex_unlock(&w->mu);
+    if (!skip) rc = wr_write(j, w->buf[ji], &errnum);
+    if (w->threaded) pthread_mutex_lock(&w->mu);
+    if (rc != 0 && !st->failed) {
+        st->failed = 1;
+        st->errnum = errnum;
+        st->err_off = j->off;
+    }
+    if (!skip && rc == 0) w->bytes += j->len;
+    w->qhead = (w->qhead + 1) % SMOOTH_WR_BUFS;
+    w->qcount--;
+    w->freel[w->nfree++] = ji;
+    if (w->threaded) pthread_cond_broadcast(&w->done);
+}
+
+static void *wr_main(void *arg)
+{
+    smooth_wr_t *w = arg;
+    pthread_mutex_lock(&w->mu);
+    for (;;) {
+        while (w->qcount == 0 && !w->stop) pthread_cond_wait(&w->work, &w->mu);
+        if (w->qcount == 0) break;     /* stopped, and everything written */
+        wr_do_front(w);
+    }
+    pthread_mutex_unlock(&w->mu);
+    return NULL;
+}
+
+static void wr_lock(smooth_wr_t *w)
+{
+    if (w->threaded) pthread_mutex_lock(&w->mu);
+}
+static void wr_unlock(smooth_wr_t *w)
+{
+    if (w->threaded) pthread_mutex_unlock(&w->mu);
+}
+
+/* A free buffer for stream s into *ji (waiting for one: the memory stays
+ * flat); -1 when s has failed. */
+static int wr_acquire(smooth_wr_t *w, int s, uint32_t *ji)
+{
+    wr_lock(w);
+    while (w->nfree == 0 && !w->st[s].failed) {
+        w->waits++;
+        pthread_cond_wait(&w->done, &w->mu);   /* (threaded: one thread never lacks one) */
+    }
+    const int failed = w->st[s].failed;
+    if (!failed) *ji = w->freel[--w->nfree];
+    wr_unlock(w);
+    return failed ? -1 : 0;
+}
+
+/* Queue buffer ji (len bytes at off of fd, stream s): written now without a
+ * thread.  0, or -1 when s has failed (ji freed). */
+static int wr_submit(smooth_wr_t *w, uint32_t ji, int s, int fd, uint64_t off, size_t len)
+{
+    smooth_wr_job_t *j = &w->job[ji];
+    j->stream = s;
+    j->fd = fd;
+    j->off = off;
+    j->len = len;
+    wr_lock(w);
+    const int failed = w->st[s].failed;
+    if (failed) {
+        w->freel[w->nfree++] = ji;
+    } else {
+        w->q[(w->qhead + w->qcount) % SMOOTH_WR_BUFS] = ji;
+        w->qcount++;
+        if (w->threaded) pthread_cond_signal(&w->work);
+        else wr_do_front(w);
+    }
+    const int now_failed = w->st[s].failed;
+    wr_unlock(w);
+    return failed || (!w->threaded && now_failed) ? -1 : 0;
+}
+
+int smooth_wr_start(smooth_wr_t *w, int threads, char *err, size_t errlen)
+{
+    w->threaded = threads > 1;
+    w->running = w->stop = 0;
+    w->qhead = w->qcount = 0;
+    w->nfree = SMOOTH_WR_BUFS;
+    for (uint32_t i = 0; i < SMOOTH_WR_BUFS; i++) w->freel[i] = SMOOTH_WR_BUFS - 1 - i;
+    for (uint32_t s = 0; s < SMOOTH_WR_STREAMS; s++) {
+        memset(&w->st[s], 0, sizeof w->st[s]);
+        w->st[s].fd = -1;
+        w->st[s].batch = -1;
+    }
+    w->bytes = w->waits = 0;
+    w->started = 1;
+    if (!w->threaded) return 0;
+    pthread_mutex_init(&w->mu, NULL);
+    pthread_cond_init(&w->work, NULL);
+    pthread_cond_init(&w->done, NULL);
+    sigset_t all, old;
+    sigfillset(&all);
+    pthread_sigmask(SIG_SETMASK, &all, &old);
+    const int rc = pthread_create(&w->thread, NULL, wr_main, w);
+    pthread_sigmask(SIG_SETMASK, &old, NULL);
+    if (rc != 0) {
+        snprintf(err, errlen, "cannot start the writer thread: %s", strerror(rc));
+        pthread_mutex_destroy(&w->mu);
+        pthread_cond_destroy(&w->work);
+        pthread_cond_destroy(&w->done);
+        w->started = 0;
+        return -1;
+    }
+    w->running = 1;
+    return 0;
+}
+
+void smooth_wr_open(smooth_wr_t *w, int s, int fd, uint64_t off)
+{
+    smooth_wr_stream_t *st = &w->st[s];
+    wr_lock(w);
+    if (st->batch >= 0) w->freel[w->nfree++] = (uint32_t)st->batch;
+    st->fd = fd;
+    st->off = off;
+    st->batch = -1;
+    st->blen = 0;
+    st->failed = st->errnum = 0;
+    st->err_off = 0;
+    wr_unlock(w);
+}
+
+static int wr_put_fd(smooth_wr_t *w, int s, int fd, const void *buf, size_t len, uint64_t off)
+{
+    const uint8_t *p = buf;
+    while (len > 0) {
+        uint32_t ji;
+        const size_t n = len < SMOOTH_WR_BUF ? len : SMOOTH_WR_BUF;
+        if (wr_acquire(w, s, &ji) != 0) return -1;
+        memcpy(w->buf[ji], p, n);
+        if (wr_submit(w, ji, s, fd, off, n) != 0) return -1;
+        p += n;
+        off += n;
+        len -= n;
+    }
+    return 0;
+}
+
+int smooth_wr_put(smooth_wr_t *w, int s, const void *buf, size_t len, uint64_t off)
+{
+    return wr_put_fd(w, s, w->st[s].fd, buf, len, off);
+}
+
+/* Hand stream s's batch over (if it holds bytes). */
+static int wr_flush_batch(smooth_wr_t *w, int s)
+{
+    smooth_wr_stream_t *st = &w->st[s];
+    if (st->batch < 0 || st->blen == 0) return 0;
+    const uint32_t ji = (uint32_t)st->batch;
+    const size_t n = st->blen;
+    st->batch = -1;
+    st->blen = 0;
+    const uint64_t off = st->off;
+    st->off += n;
+    return wr_submit(w, ji, s, st->fd, off, n);
+}
+
+int smooth_wr_append(smooth_wr_t *w, int s, const void *buf, size_t len)
+{
+    smooth_wr_stream_t *st = &w->st[s];
+    const uint8_t *p = buf;
+    while (len > 0) {
+        if (st->batch < 0) {
+            uint32_t ji;
+            if (wr_acquire(w, s, &ji) != 0) return -1;
+            st->batch = (int)ji;
+            st->blen = 0;
+        }
+        const size_t room = SMOOTH_WR_BUF - st->blen;
+        const size_t n = len < room ? len : room;
+        memcpy(w->buf[st->batch] + st->blen, p, n);
+        st->blen += n;
+        p += n;
+        len -= n;
+        if (st->blen == SMOOTH_WR_BUF && wr_flush_batch(w, s) != 0) return -1;
+    }
+    return 0;
+}
+
+/* A queued write of stream s overlapping [off, end) (mu held). */
+static int wr_pending(const smooth_wr_t *w, int s, uint64_t off, uint64_t end)
+{
+    for (uint32_t i = 0; i < w->qcount; i++) {
+        const smooth_wr_job_t *j = &w->job[w->q[(w->qhead + i) % SMOOTH_WR_BUFS]];
+        if (j->stream == s && j->off < end && off < j->off + j->len) return 1;
+    }
+    return 0;
+}
+
+int smooth_wr_barrier(smooth_wr_t *w, int s, uint64_t off, uint64_t len)
+{
+    const int rc = wr_flush_batch(w, s);
+    const uint64_t end = len > UINT64_MAX - off ? UINT64_MAX : off + len;
+    wr_lock(w);
+    if (w->threaded)
+        while (wr_pending(w, s, off, end)) pthread_cond_wait(&w->done, &w->mu);
+    const int failed = w->st[s].failed;
+    wr_unlock(w);
+    return rc != 0 || failed ? -1 : 0;
+}
+
+int smooth_wr_error(smooth_wr_t *w, int s, uint64_t *off, int *errnum)
+{
+    wr_lock(w);
+    const int failed = w->st[s].failed;
+    *off = w->st[s].err_off;
+    *errnum = w->st[s].errnum;
+    wr_unlock(w);
+    return failed;
+}
+
+static int wr_store_write(void *ctx, FILE *f, const void *buf, size_t len, uint64_t off,
+                          aidnav_file_ioerr_t *e)
+{
+    const smooth_wr_hook_t *h = ctx;
+    if (wr_put_fd(h->w, h->stream, fileno(f), buf, len, off) == 0) return 0;
+    smooth_wr_error(h->w, h->stream, &e->offset, &e->errnum);
+    return -1;
+}
+
+static int wr_store_barrier(void *ctx, FILE *f, uint64_t off, uint64_t len, aidnav_file_ioerr_t *e)
+{
+    const smooth_wr_hook_t *h = ctx;
+    (void)f;
+    if (smooth_wr_barrier(h->w, h->stream, off, len) == 0) return 0;
+    smooth_wr_error(h->w, h->stream, &e->offset, &e->errnum);
+    return -1;
+}
+
+aidnav_file_io_t smooth_wr_store_io(smooth_wr_t *w, int s)
+{
+    aidnav_file_io_t io;
+    w->hook[s].w = w;
+    w->hook[s].stream = s;
+    io.ctx = &w->hook[s];
+    io.write = wr_store_write;
+    io.barrier = wr_store_barrier;
+    return io;
+}
+
+void smooth_wr_stop(smooth_wr_t *w)
+{
+    if (!w->started) return;
+    for (int s = 0; s < (int)SMOOTH_WR_STREAMS; s++) wr_flush_batch(w, s);
+    if (w->running) {
+        pthread_mutex_lock(&w->mu);
+        w->stop = 1;
+        pthread_cond_signal(&w->work);
+        pthread_mutex_unlock(&w->mu);
+        pthread_join(w->thread, NULL);
+        w->running = 0;
+    }
+    if (w->threaded) {
+        pthread_mutex_destroy(&w->mu);
+        pthread_cond_destroy(&w->work);
+        pthread_cond_destroy(&w->done);
+    }
+    w->started = 0;
 }

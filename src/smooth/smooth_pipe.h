@@ -29,8 +29,10 @@
 #define AIDNAV_SMOOTH_PIPE_H
 
 #include <pthread.h>
+#include <stddef.h>
 #include <stdint.h>
 
+#include "aidnav_store_file.h"
 #include "smooth.h"
 
 #define SMOOTH_FEED_CHUNK 1024u        /* samples per chunk */
@@ -129,5 +131,85 @@ int smooth_out_put(void *o, const aidnav_solution_t *s);
 /* After aidnav_smooth: every solution through fn, the thread joined; fn's
  * first nonzero return, or 0. */
 int smooth_out_finish(smooth_out_t *o);
+
+/* ---- the file writes of the forward pass ---------------------------------
+ *
+ * A writer thread takes the filter thread's file writes: the core store's
+ * block flushes (aidnav_store_file.h's caller I/O: smooth_wr_store_io) and
+ * the side records (smooth_wr_append, batched).  The filter thread copies
+ * the bytes into one of SMOOTH_WR_BUFS buffers of SMOOTH_WR_BUF bytes (it
+ * waits when all are queued: memory stays flat, 3 MiB) and goes on; the
+ * writer pwrite()s them in the order handed over.  Streams (SMOOTH_WR_STREAMS,
+ * e.g. the store and the side file) are independent files: each has its
+ * own offset and its own first failure.  After a stream's write failed its
+ * later writes are dropped and every call on it returns -1 with the failure
+ * (smooth_wr_error); the other streams go on.
+ * Reads of a stream's file only after smooth_wr_barrier (the store calls it
+ * itself, through its hook, before it reads a block, and at close).
+ * Signals go to the main thread (the writer blocks them all).
+ * threads == 1: no thread, every write done in the calling thread at once
+ * (a side batch when its buffer is full, or at the barrier). */
+#define SMOOTH_WR_BUF (512u * 1024u)   /* bytes per buffer (= AIDNAV_FILE_BLOCK) */
+#define SMOOTH_WR_BUFS 6u
+#define SMOOTH_WR_STREAMS 2u
+
+typedef struct {
+    int fd;                            /* -1: closed */
+    uint64_t off;                      /* smooth_wr_append's next offset */
+    int batch;                         /* the buffer being filled by smooth_wr_append, or -1 */
+    size_t blen;                       /* bytes in it */
+    int failed, errnum;                /* first failure (written by the writer, read under mu) */
+    uint64_t err_off;                  /* the offset its write was handed over with */
+} smooth_wr_stream_t;
+
+typedef struct {
+    int stream;
+    int fd;
+    uint64_t off;
+    size_t len;
+} smooth_wr_job_t;
+
+typedef struct {
+    struct smooth_wr_s *w;
+    int stream;
+} smooth_wr_hook_t;
+
+typedef struct smooth_wr_s {
+    int threaded, started, running, stop;
+    pthread_t thread;
+    pthread_mutex_t mu;
+    pthread_cond_t work, done;
+    /* the queue: q[(qhead + i) % BUFS], i < qcount, job indices in order;
+     * q[qhead] is the one being written (it stays queued until done) */
+    uint32_t q[SMOOTH_WR_BUFS], qhead, qcount;
+    uint32_t freel[SMOOTH_WR_BUFS], nfree;
+    smooth_wr_stream_t st[SMOOTH_WR_STREAMS];
+    smooth_wr_hook_t hook[SMOOTH_WR_STREAMS];
+    uint64_t bytes, waits;             /* written; times the filter thread waited for a buffer */
+    smooth_wr_job_t job[SMOOTH_WR_BUFS];
+    uint8_t buf[SMOOTH_WR_BUFS][SMOOTH_WR_BUF];
+} smooth_wr_t;
+
+/* 0, or -1 (the thread could not start; err set).  Every stream closed. */
+int smooth_wr_start(smooth_wr_t *w, int threads, char *err, size_t errlen);
+/* Stream s writes to fd from now on (smooth_wr_append from offset off); its
+ * failure forgotten.  Its earlier writes must be complete (smooth_wr_barrier). */
+void smooth_wr_open(smooth_wr_t *w, int s, int fd, uint64_t off);
+/* Queue len bytes (copied) at offset off of stream s's file.  0, or -1:
+ * stream s has failed (smooth_wr_error). */
+int smooth_wr_put(smooth_wr_t *w, int s, const void *buf, size_t len, uint64_t off);
+/* Append len bytes to stream s (into its batch, written when full).  0/-1. */
+int smooth_wr_append(smooth_wr_t *w, int s, const void *buf, size_t len);
+/* Stream s's batch handed over, and every write of s overlapping
+ * [off, off + len) complete.  0, or -1: s has failed. */
+int smooth_wr_barrier(smooth_wr_t *w, int s, uint64_t off, uint64_t len);
+/* Stream s's first failure: 1 with the offset its write was handed over
+ * with and its errno (0: a short write), or 0 (none). */
+int smooth_wr_error(smooth_wr_t *w, int s, uint64_t *off, int *errnum);
+/* The store's caller I/O (aidnav_file_set_io) through stream s. */
+aidnav_file_io_t smooth_wr_store_io(smooth_wr_t *w, int s);
+/* Every write handed over complete, the thread joined (safe at any time,
+ * more than once; afterwards a new smooth_wr_start). */
+void smooth_wr_stop(smooth_wr_t *w);
 
 #endif /* AIDNAV_SMOOTH_PIPE_H */
