@@ -10,6 +10,7 @@
 #include <stddef.h>
 #include <cmocka.h>
 
+#include <errno.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -498,6 +499,216 @@ static void failing_map_is_a_storage_failure(void **st)
     assert_int_equal(lkf_smooth(&ws, &s, 2, 0, 1, long_transition, NULL), LKF_E_STORAGE);
 }
 
+/*
+ * The file storage's caller I/O (aidnav_file_io_t).  A hook that defers
+ * its writes as a writer thread would: up to DQ blocks queued (copies),
+ * the oldest written when a newer one comes, and its barrier writes only
+ * the queued ones that overlap the range the store is about to read (so a
+ * store that read a range without its barrier, or asked for the wrong
+ * range, would read stale records).  fail_at: that write (1-based) fails
+ * after it was accepted, reported from the next call as an asynchronous
+ * error is.
+ */
+#define DQ 3
+typedef struct {
+    int n;
+    uint64_t off[DQ];
+    size_t len[DQ];
+    uint8_t buf[DQ][AIDNAV_FILE_BLOCK];
+    int writes, barriers, waited, fail_at, failed;
+    uint64_t fail_off;
+} defer_t;
+static defer_t D;
+
+static void defer_apply(defer_t *d, FILE *f, int i)
+{
+    assert_int_equal(pwrite(fileno(f), d->buf[i], d->len[i], (off_t)d->off[i]), (ssize_t)d->len[i]);
+    for (; i + 1 < d->n; i++) {
+        d->off[i] = d->off[i + 1];
+        d->len[i] = d->len[i + 1];
+        memcpy(d->buf[i], d->buf[i + 1], d->len[i]);
+    }
+    d->n--;
+}
+static int defer_err(const defer_t *d, aidnav_file_ioerr_t *e)
+{
+    e->offset = d->fail_off;
+    e->errnum = ENOSPC;
+    return -1;
+}
+static int defer_write(void *ctx, FILE *f, const void *buf, size_t len, uint64_t off, aidnav_file_ioerr_t *e)
+{
+    defer_t *d = ctx;
+    d->writes++;
+    if (d->failed) return defer_err(d, e);
+    if (d->writes == d->fail_at) {       /* accepted; it fails "later" */
+        d->failed = 1;
+        d->fail_off = off;
+        return 0;
+    }
+    assert_true(len <= AIDNAV_FILE_BLOCK);
+    if (d->n == DQ) defer_apply(d, f, 0);
+    d->off[d->n] = off;
+    d->len[d->n] = len;
+    memcpy(d->buf[d->n], buf, len);
+    d->n++;
+    return 0;
+}
+static int defer_barrier(void *ctx, FILE *f, uint64_t off, uint64_t len, aidnav_file_ioerr_t *e)
+{
+    defer_t *d = ctx;
+    const uint64_t end = len > UINT64_MAX - off ? UINT64_MAX : off + len;
+    int i = 0;
+    d->barriers++;
+    while (i < d->n)
+        if (d->off[i] < end && off < d->off[i] + d->len[i]) {
+            defer_apply(d, f, i);
+            d->waited++;
+        } else {
+            i++;
+        }
+    return d->failed ? defer_err(d, e) : 0;
+}
+static aidnav_file_io_t defer_io(int fail_at)
+{
+    aidnav_file_io_t io;
+    memset(&D, 0, sizeof D);
+    D.fail_at = fail_at;
+    io.ctx = &D;
+    io.write = defer_write;
+    io.barrier = defer_barrier;
+    return io;
+}
+
+static long file_bytes(const char *path, uint8_t *buf, size_t cap)
+{
+    FILE *f = fopen(path, "rb");
+    size_t n;
+    assert_non_null(f);
+    n = fread(buf, 1, cap, f);
+    assert_int_equal(fgetc(f), EOF);
+    fclose(f);
+    return (long)n;
+}
+
+/* Forward, RTS and a time-ordered read through one open file, with the
+ * writes deferred: the same smoothed records as the memory storage, and a
+ * file of the same bytes as the one the store writes itself (stdio). */
+static void deferred_writes_give_the_same_records_and_the_same_file(void **st)
+{
+    enum { NREC = LK + 1 };
+    static uint8_t bufa[(LK + LKF_RTS_LANES) * 300], fa[(LK + 8) * 300], fb[(LK + 8) * 300];
+    static lkf_rts_t ws; static aidnav_file_t fs;
+    char pa[] = "/tmp/aidnav-test-io-XXXXXX", pb[] = "/tmp/aidnav-test-io-XXXXXX";
+    const size_t rs = lkf_record_size(LN, LU);
+    aidnav_mem_t ma; lkf_storage_t sa, sf; aidnav_file_header_t hdr;
+    int fd, k, hooked;
+    long na, nb;
+    (void)st;
+    for (k = 0; k < LN; k++) {           /* the model of the test above */
+        int j;
+        memset(LF[k], 0, sizeof LF[k]);
+        LF[k][k] = 0.999 - 0.01 * k;
+        LQ[k][k] = 1e-3 * (1.0 + k);
+        if (k + 2 < LN) LF[k][k + 2] = 0.05;
+        for (j = k + 1; j < LN; j++) LQ[k][j] = LQ[j][k] = 1e-5 * (double)(k + j);
+    }
+    aidnav_mem_init(&ma, bufa, sizeof bufa); sa = aidnav_mem_storage(&ma);
+    long_forward(&sa, NREC);
+    assert_int_equal(lkf_smooth(&ws, &sa, LN, LU, NREC, long_transition, NULL), LKF_OK);
+    memset(&hdr, 0, sizeof hdr);
+    hdr.record_size = (uint32_t)rs; hdr.n = LN; hdr.user_bytes = LU; hdr.config_hash = 9;
+    for (hooked = 0; hooked < 2; hooked++) {
+        char *path = hooked ? pb : pa;
+        const aidnav_file_io_t io = defer_io(0);
+        fd = mkstemp(path); assert_true(fd >= 0); close(fd);
+        assert_int_equal(aidnav_file_create(&fs, path, &hdr), 0);
+        if (hooked) aidnav_file_set_io(&fs, &io);
+        sf = aidnav_file_storage(&fs);
+        long_forward(&sf, NREC);
+        assert_int_equal(lkf_smooth(&ws, &sf, LN, LU, NREC, long_transition, NULL), LKF_OK);
+        for (k = 0; k < NREC; k++) {
+            double xa[LN], Pa[LN * LN], xb[LN], Pb[LN * LN];
+            assert_int_equal(lkf_load(&sa, LN, LU, (uint64_t)k, xa, Pa, NULL), LKF_OK);
+            assert_int_equal(lkf_load(&sf, LN, LU, (uint64_t)k, xb, Pb, NULL), LKF_OK);
+            assert_memory_equal(xa, xb, sizeof xa);
+            assert_memory_equal(Pa, Pb, sizeof Pa);
+        }
+        assert_int_equal(aidnav_file_close(&fs), 0);
+    }
+    /* the hook took every block write; its barrier had to complete queued
+     * writes before reads (the RTS pass and the time-ordered read), and
+     * left nothing queued at close */
+    assert_true(D.writes >= (int)(((size_t)NREC * rs + AIDNAV_FILE_BLOCK - 1) / AIDNAV_FILE_BLOCK));
+    assert_true(D.waited > 0);
+    assert_true(D.barriers > D.waited);
+    assert_int_equal(D.n, 0);
+    na = file_bytes(pa, fa, sizeof fa);
+    nb = file_bytes(pb, fb, sizeof fb);
+    assert_int_equal(na, (long)(AIDNAV_FILE_HEADER_SIZE + (size_t)NREC * rs));
+    assert_int_equal(na, nb);
+    assert_memory_equal(fa, fb, (size_t)na);
+    /* and it reopens as any storage file (stdio again) */
+    assert_int_equal(aidnav_file_open(&fs, pb, &hdr), 0);
+    assert_null(fs.io.write);
+    assert_int_equal(aidnav_file_close(&fs), 0);
+    unlink(pa);
+    unlink(pb);
+}
+
+/* A deferred write that fails: the next store call that writes back or
+ * reads a block fails, or the close (its barrier); the error names the
+ * file, the first record of the block and the reason. */
+static void a_failed_deferred_write_is_a_storage_error_naming_the_file_and_record(void **st)
+{
+    static aidnav_file_t fs;
+    static uint8_t rec[LKF_RECORD_MAX];
+    char path[] = "/tmp/aidnav-test-io-XXXXXX", want[200];
+    aidnav_file_header_t hdr;
+    lkf_storage_t sf;
+    const uint32_t rsz = 300;
+    const uint64_t per = AIDNAV_FILE_BLOCK / rsz;
+    uint64_t k;
+    int fd;
+    aidnav_file_io_t io;
+    (void)st;
+    memset(&hdr, 0, sizeof hdr);
+    hdr.record_size = rsz; hdr.n = LN; hdr.user_bytes = LU; hdr.config_hash = 5;
+    fd = mkstemp(path); assert_true(fd >= 0); close(fd);
+    /* the second block's write fails: accepted when block 3 evicts it, the
+     * error at the next write-back (block 4's first record evicts block 2) */
+    io = defer_io(2);
+    assert_int_equal(aidnav_file_create(&fs, path, &hdr), 0);
+    aidnav_file_set_io(&fs, &io);
+    sf = aidnav_file_storage(&fs);
+    for (k = 0; k < 4 * per; k++) {
+        memset(rec, (int)(k & 0xff), rsz);
+        assert_int_equal(sf.write(sf.ctx, k, rec, rsz), 0);
+    }
+    assert_int_equal(D.writes, 2);
+    assert_int_equal(sf.write(sf.ctx, 4 * per, rec, rsz), -1);
+    snprintf(want, sizeof want, "%s: write failed at record %llu: %s", path,
+             (unsigned long long)per, strerror(ENOSPC));
+    assert_string_equal(aidnav_file_error(&fs), want);
+    /* a read that loads a block fails alike (its barrier) */
+    assert_int_equal(sf.read(sf.ctx, 0, rec, rsz), -1);
+    assert_string_equal(aidnav_file_error(&fs), want);
+    assert_int_equal(aidnav_file_close(&fs), -1);
+    assert_string_equal(aidnav_file_error(&fs), want);
+    assert_null(fs.f);
+    /* the last block's write fails: only the barrier at close can say so */
+    io = defer_io(2);
+    assert_int_equal(aidnav_file_create(&fs, path, &hdr), 0);
+    aidnav_file_set_io(&fs, &io);
+    sf = aidnav_file_storage(&fs);
+    for (k = 0; k < per + per / 2; k++) assert_int_equal(sf.write(sf.ctx, k, rec, rsz), 0);
+    assert_int_equal(D.writes, 0);
+    assert_int_equal(aidnav_file_close(&fs), -1);
+    assert_int_equal(D.writes, 2);
+    assert_string_equal(aidnav_file_error(&fs), want);
+    unlink(path);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -511,6 +722,8 @@ int main(void)
         cmocka_unit_test(memory_and_file_backends_are_bit_identical),
         cmocka_unit_test(mapped_copied_and_file_records_are_bit_identical_over_file_blocks),
         cmocka_unit_test(failing_map_is_a_storage_failure),
+        cmocka_unit_test(deferred_writes_give_the_same_records_and_the_same_file),
+        cmocka_unit_test(a_failed_deferred_write_is_a_storage_error_naming_the_file_and_record),
     };
     return cmocka_run_group_tests_name("lkf", tests, NULL, NULL);
 }
