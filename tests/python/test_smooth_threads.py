@@ -216,3 +216,85 @@ def test_cross_cov_gives_the_same_rows_with_one_or_two_threads(tmp_path):
         got.append((p.returncode, err, rows, (d / "o.lcmlog").read_bytes(), (d / "o.csv").read_bytes()))
     assert len(got[0][2]) > 1, got[0][1]
     assert got[1] == got[0]
+
+
+# ---- the forward pass's writer thread (smooth_pipe.h: the store's block
+# flushes and the side records); with --threads 1 the same files are
+# written by the filter thread itself ----------------------------------------
+
+@pytest.fixture(scope="module")
+def mission700(tmp_path_factory):
+    """700 s, 7000 epochs: a storage file of five 512 KiB blocks (300-byte
+    records), so the forward pass and the RTS pass write blocks back."""
+    d = tmp_path_factory.mktemp("writer")
+    sim(d / "m.lcmlog", duration=700, seed=4)
+    return d / "m.lcmlog"
+
+
+def run_limited(tmp_path, log, fsize, *extra):
+    """Both thread counts under a file-size limit (SIGXFSZ ignored: write
+    returns EFBIG): [(returncode, stderr with the directory as D, files)]."""
+    import resource
+    import signal
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (fsize, fsize))
+
+    got = []
+    for n in (1, 2):
+        d = tmp_path / f"l{n}"
+        d.mkdir()
+        p = run([SMOOTH, log, "-o", d / "o.lcmlog", "--csv", d / "o.csv", "--threads", n, *extra],
+                preexec_fn=limit)
+        got.append((p.returncode, p.stderr.replace(str(d), "D"), sorted(f.name for f in d.iterdir())))
+    return got
+
+
+def test_kept_storage_and_side_files_are_the_same_bytes_with_the_writer_thread(mission700, tmp_path):
+    (r1, e1, f1), (r2, e2, f2) = run_both(tmp_path, [mission700], "--keep-storage")
+    assert r1 == 0, "\n".join(e1)
+    assert {"o.lcmlog.store.tmp", "o.lcmlog.side.tmp"} <= set(f1)
+    assert len(f1["o.lcmlog.store.tmp"]) == 256 + 7000 * 300 > 4 * 512 * 1024
+    assert (r2, e2, f2) == (r1, e1, f1)
+
+
+def test_side_file_write_error_through_the_writer_thread_fails_alike_and_leaves_nothing(mission, tmp_path):
+    # 300 s: the side file (3000 x 264 B) passes the limit in the forward
+    # pass; the writer's failure surfaces at the next side record (one
+    # thread: at the flush before the backward pass), the same line
+    (r1, e1, f1), (r2, e2, f2) = run_limited(tmp_path, mission, 300_000)
+    assert r1 == r2 == 1 and f1 == f2 == []
+    assert e1 == e2
+    assert e2.strip() == "aidnav-smooth: D/o.lcmlog.side.tmp: write error: File too large"
+
+
+def test_storage_write_error_in_the_rts_pass_names_the_file_and_record_alike(mission700, tmp_path):
+    # the side file (1.85 MB) stays under the limit, the storage file's
+    # last block (records 6988-6999, beyond 2 096 656 bytes) does not: its
+    # write back in the RTS pass fails, in the writer thread with two threads
+    (r1, e1, f1), (r2, e2, f2) = run_limited(tmp_path, mission700, 1_900_000)
+    assert r1 == r2 == 1 and f1 == f2 == []
+    assert e1 == e2
+    assert e2.strip() == ("aidnav-smooth: smoothing: storage failure (D/o.lcmlog.store.tmp: "
+                          "write failed at record 6988: File too large)")
+
+
+def test_storage_write_error_in_the_forward_pass_fails_and_keep_storage_keeps_the_files(mission700, tmp_path):
+    # the first block of the storage file passes the limit (its end is at
+    # 524 356 bytes, the side file's first batch ends at 524 288): one thread
+    # reports the storage file when it writes the block back; the writer
+    # thread's error comes later, so the side file, which passes the limit a
+    # little later, may be the one named.  Either way a storage write error,
+    # exit 1, and --keep-storage keeps both files as before.
+    for keep in ((), ("--keep-storage",)):
+        t = tmp_path / ("k" if keep else "n")
+        t.mkdir()
+        got = run_limited(t, mission700, 524_320, *keep)
+        assert got[0][1].strip() == ("aidnav-smooth: storage: D/o.lcmlog.store.tmp: write failed at "
+                                     "record 0: File too large")
+        for rc, err, files in got:
+            assert rc == 1
+            assert err.strip() in (got[0][1].strip(),
+                                   "aidnav-smooth: D/o.lcmlog.side.tmp: write error: File too large")
+            assert files == (["o.lcmlog.side.tmp", "o.lcmlog.store.tmp"] if keep else [])
