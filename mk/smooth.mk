@@ -60,6 +60,16 @@ $(BUILD)/tests/test_lcmlog: tests/c/test_lcmlog.c src/common/lcmlog.c src/common
 	@mkdir -p $(@D)
 	$(CC) $(TEST_CFLAGS) $(SAN_FLAGS) -D_GNU_SOURCE -Isrc/common tests/c/test_lcmlog.c src/common/lcmlog.c -o $@ -lcmocka
 
+# C unit test of aidnav-smooth's writer thread (smooth_pipe.c's smooth_wr_*)
+# with the core store's caller I/O, with the sanitizers.
+$(BUILD)/tests/test_smooth_pipe: tests/c/test_smooth_pipe.c src/smooth/smooth_pipe.c $(SMOOTH_HDRS) $(BUILD)/libaidnav-san.a
+	@mkdir -p $(@D)
+	$(CC) $(TEST_CFLAGS) $(SAN_FLAGS) -D_GNU_SOURCE -Isrc/common -Isrc/smooth tests/c/test_smooth_pipe.c src/smooth/smooth_pipe.c $(BUILD)/libaidnav-san.a -o $@ -lcmocka -lpthread -lm
+
+.PHONY: test-smooth-pipe
+test-smooth-pipe: $(BUILD)/tests/test_smooth_pipe
+	@tests/run_suite.sh test-smooth-pipe $(BUILD)/tests/test_smooth_pipe
+
 .PHONY: test-lcmlog test-utime-judge test-smooth bench-smooth
 test-lcmlog: $(BUILD)/tests/test_lcmlog
 	@tests/run_suite.sh test-lcmlog $(BUILD)/tests/test_lcmlog
@@ -85,7 +95,7 @@ test-smooth: $(BUILD)/bin/aidnav-smooth $(BUILD)/tests/aidnav-lcmdump $(BUILD)/t
 	    tests/python/test_exports.py tests/python/test_smooth_threads.py \
 	    --junitxml=$(RESULTS)/test-smooth.xml
 
-TEST_SUITES += test-lcmlog test-utime-judge test-smooth
+TEST_SUITES += test-lcmlog test-utime-judge test-smooth test-smooth-pipe
 
 # Benchmark: 1-, 6- and 24-hour simulated missions (aidnav-sim, not
 # committed) through aidnav-smooth, with its peers (cat, the liblcm read loop

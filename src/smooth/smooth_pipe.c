@@ -331,7 +331,6 @@ static void wr_do_front(smooth_wr_t *w)
         st->errnum = errnum;
         st->err_off = j->off;
     }
-    if (!skip && rc == 0) w->bytes += j->len;
     w->qhead = (w->qhead + 1) % SMOOTH_WR_BUFS;
     w->qcount--;
     w->freel[w->nfree++] = ji;
@@ -366,8 +365,7 @@ static int wr_acquire(smooth_wr_t *w, int s, uint32_t *ji)
 {
     wr_lock(w);
     while (w->nfree == 0 && !w->st[s].failed) {
-        w->waits++;
-        pthread_cond_wait(&w->done, &w->mu);   /* (threaded: one thread never lacks one) */
+        pthread_cond_wait(&w->done, &w->mu);   /* (only with the thread: without it every buffer but the batches is free) */
     }
     const int failed = w->st[s].failed;
     if (!failed) *ji = w->freel[--w->nfree];
@@ -411,7 +409,6 @@ int smooth_wr_start(smooth_wr_t *w, int threads, char *err, size_t errlen)
         w->st[s].fd = -1;
         w->st[s].batch = -1;
     }
-    w->bytes = w->waits = 0;
     w->started = 1;
     if (!w->threaded) return 0;
     pthread_mutex_init(&w->mu, NULL);

@@ -185,7 +185,6 @@ typedef struct smooth_wr_s {
     uint32_t freel[SMOOTH_WR_BUFS], nfree;
     smooth_wr_stream_t st[SMOOTH_WR_STREAMS];
     smooth_wr_hook_t hook[SMOOTH_WR_STREAMS];
-    uint64_t bytes, waits;             /* written; times the filter thread waited for a buffer */
     smooth_wr_job_t job[SMOOTH_WR_BUFS];
     uint8_t buf[SMOOTH_WR_BUFS][SMOOTH_WR_BUF];
 } smooth_wr_t;
