@@ -84,8 +84,10 @@ typedef struct {
  *   write(ctx, f, buf, len, offset, err)
  *       called for every block written back (a dirty block evicted, or at
  *       close): len bytes at byte `offset` of the store's file f (the FILE
- *       the store opened; a POSIX caller writes with pwrite(fileno(f), ...)
- *       and must not move or use the FILE itself).  buf is the store's
+ *       the store opened: a caller that writes from another thread uses
+ *       pwrite(fileno(f), ...) and never the FILE; in the calling thread,
+ *       during write or barrier, the FILE may be used: the store seeks
+ *       before each read and write of its own).  buf is the store's
  *       block buffer, valid only during the call: copy it.  The write may
  *       complete later, but the caller's writes must reach the file in the
  *       order they were handed over.  0, or -1 when this write or an

@@ -509,7 +509,7 @@ static void failing_map_is_a_storage_failure(void **st)
  * after it was accepted, reported from the next call as an asynchronous
  * error is.
  */
-#define DQ 3
+#define DQ 2
 typedef struct {
     int n;
     uint64_t off[DQ];
@@ -520,9 +520,12 @@ typedef struct {
 } defer_t;
 static defer_t D;
 
+/* (with the FILE, in the calling thread: portable to the M7 build's newlib;
+ * the store seeks before each of its own reads and writes) */
 static void defer_apply(defer_t *d, FILE *f, int i)
 {
-    assert_int_equal(pwrite(fileno(f), d->buf[i], d->len[i], (off_t)d->off[i]), (ssize_t)d->len[i]);
+    assert_int_equal(fseek(f, (long)d->off[i], SEEK_SET), 0);
+    assert_int_equal(fwrite(d->buf[i], 1, d->len[i], f), d->len[i]);
     for (; i + 1 < d->n; i++) {
         d->off[i] = d->off[i + 1];
         d->len[i] = d->len[i + 1];
@@ -580,15 +583,25 @@ static aidnav_file_io_t defer_io(int fail_at)
     return io;
 }
 
-static long file_bytes(const char *path, uint8_t *buf, size_t cap)
+/* Two files of the same bytes: their length (64 KiB at a time: the M7 build's RAM). */
+static long same_files(const char *pa, const char *pb)
 {
-    FILE *f = fopen(path, "rb");
-    size_t n;
-    assert_non_null(f);
-    n = fread(buf, 1, cap, f);
-    assert_int_equal(fgetc(f), EOF);
-    fclose(f);
-    return (long)n;
+    static uint8_t a[65536], b[65536];
+    FILE *fa = fopen(pa, "rb"), *fb = fopen(pb, "rb");
+    long total = 0;
+    size_t na, nb;
+    assert_non_null(fa);
+    assert_non_null(fb);
+    do {
+        na = fread(a, 1, sizeof a, fa);
+        nb = fread(b, 1, sizeof b, fb);
+        assert_int_equal(na, nb);
+        assert_memory_equal(a, b, na);
+        total += (long)na;
+    } while (na == sizeof a);
+    fclose(fa);
+    fclose(fb);
+    return total;
 }
 
 /* Forward, RTS and a time-ordered read through one open file, with the
@@ -596,14 +609,13 @@ static long file_bytes(const char *path, uint8_t *buf, size_t cap)
  * file of the same bytes as the one the store writes itself (stdio). */
 static void deferred_writes_give_the_same_records_and_the_same_file(void **st)
 {
-    enum { NREC = LK + 1 };
-    static uint8_t bufa[(LK + LKF_RTS_LANES) * 300], fa[(LK + 8) * 300], fb[(LK + 8) * 300];
+    enum { NREC = 8000 };                /* five blocks: two buffered, DQ queued, more */
+    static uint8_t bufa[(NREC + LKF_RTS_LANES) * 300];
     static lkf_rts_t ws; static aidnav_file_t fs;
     char pa[] = "/tmp/aidnav-test-io-XXXXXX", pb[] = "/tmp/aidnav-test-io-XXXXXX";
     const size_t rs = lkf_record_size(LN, LU);
     aidnav_mem_t ma; lkf_storage_t sa, sf; aidnav_file_header_t hdr;
     int fd, k, hooked;
-    long na, nb;
     (void)st;
     for (k = 0; k < LN; k++) {           /* the model of the test above */
         int j;
@@ -643,17 +655,19 @@ static void deferred_writes_give_the_same_records_and_the_same_file(void **st)
     assert_true(D.waited > 0);
     assert_true(D.barriers > D.waited);
     assert_int_equal(D.n, 0);
-    na = file_bytes(pa, fa, sizeof fa);
-    nb = file_bytes(pb, fb, sizeof fb);
-    assert_int_equal(na, (long)(AIDNAV_FILE_HEADER_SIZE + (size_t)NREC * rs));
-    assert_int_equal(na, nb);
-    assert_memory_equal(fa, fb, (size_t)na);
+    assert_int_equal(same_files(pa, pb), (long)(AIDNAV_FILE_HEADER_SIZE + (size_t)NREC * rs));
     /* and it reopens as any storage file (stdio again) */
     assert_int_equal(aidnav_file_open(&fs, pb, &hdr), 0);
     assert_null(fs.io.write);
     assert_int_equal(aidnav_file_close(&fs), 0);
     unlink(pa);
     unlink(pb);
+}
+
+static void expect_error(const aidnav_file_t *fs, const char *want)
+{
+    if (strcmp(aidnav_file_error(fs), want) != 0)
+        fail_msg("error \"%s\", expected \"%s\"", aidnav_file_error(fs), want);
 }
 
 /* A deferred write that fails: the next store call that writes back or
@@ -689,12 +703,12 @@ static void a_failed_deferred_write_is_a_storage_error_naming_the_file_and_recor
     assert_int_equal(sf.write(sf.ctx, 4 * per, rec, rsz), -1);
     snprintf(want, sizeof want, "%s: write failed at record %llu: %s", path,
              (unsigned long long)per, strerror(ENOSPC));
-    assert_string_equal(aidnav_file_error(&fs), want);
+    expect_error(&fs, want);
     /* a read that loads a block fails alike (its barrier) */
     assert_int_equal(sf.read(sf.ctx, 0, rec, rsz), -1);
-    assert_string_equal(aidnav_file_error(&fs), want);
+    expect_error(&fs, want);
     assert_int_equal(aidnav_file_close(&fs), -1);
-    assert_string_equal(aidnav_file_error(&fs), want);
+    expect_error(&fs, want);
     assert_null(fs.f);
     /* the last block's write fails: only the barrier at close can say so */
     io = defer_io(2);
@@ -705,7 +719,7 @@ static void a_failed_deferred_write_is_a_storage_error_naming_the_file_and_recor
     assert_int_equal(D.writes, 0);
     assert_int_equal(aidnav_file_close(&fs), -1);
     assert_int_equal(D.writes, 2);
-    assert_string_equal(aidnav_file_error(&fs), want);
+    expect_error(&fs, want);
     unlink(path);
 }
 
