@@ -13,7 +13,10 @@
  *     (OUT.store.tmp next to the output).  For every step this program
  *     writes its own fixed-size side record (OUT.side.tmp): the filtered
  *     solution, the dead reckoning and the held MRU values the outputs need
- *     but the smoothed solution does not carry.
+ *     but the smoothed solution does not carry.  With two threads both
+ *     files are written by a writer thread (smooth_pipe.h: the store's
+ *     block flushes through its caller I/O, the side records in batches),
+ *     and read only after its barrier.
  *  3. aidnav_smooth: the RTS pass, then the smoothed solutions in time
  *     order; the side file is read forward in lock-step, so the output log
  *     holds NAV_DEADRECKON, NAV_FILTERED and NAV_SMOOTHED of each epoch
@@ -115,7 +118,8 @@ static const char *usage_text =
 "                        steps, segments, faults, exit status)\n"
 "  --threads N           1: everything in one thread; 2: the input (read,\n"
 "                        decode, merge) in a thread of its own feeding the\n"
-"                        filter, and the outputs of the backward pass in one\n"
+"                        filter, the storage and side file writes in a writer\n"
+"                        thread, and the outputs of the backward pass in one\n"
 "                        beside the smoother's.  The same bytes and the same\n"
 "                        messages either way.  Default: 2 when the process may\n"
 "                        run on two CPUs or more, else 1\n"
