@@ -411,6 +411,10 @@ int smooth_wr_start(smooth_wr_t *w, int threads, char *err, size_t errlen)
     }
     w->started = 1;
     if (!w->threaded) return 0;
+    /* every buffer in memory from the start: how many a run happens to
+     * have in flight at once would otherwise set its peak RSS (up to
+     * 3 MiB more or less, whatever the mission's length) */
+    memset(w->buf, 0, sizeof w->buf);
     pthread_mutex_init(&w->mu, NULL);
     pthread_cond_init(&w->work, NULL);
     pthread_cond_init(&w->done, NULL);
