@@ -551,29 +551,11 @@ static void sample_advance(aidnav_t *nav, int sensor, int64_t t, int step)
 
 /* ---- samples ------------------------------------------------------------ */
 
-void aidnav_attitude_prepare(aidnav_attitude_pre_t *p, const aidnav_attitude_in_t *s)
-{
-    if (!p || !s) return;
-    if (&p->in != s) p->in = *s;
-    aidnav_sincos(p->in.roll, &p->sc_roll[0], &p->sc_roll[1]);
-    aidnav_sincos(p->in.pitch, &p->sc_pitch[0], &p->sc_pitch[1]);
-}
-
 aidnav_status_t aidnav_attitude(aidnav_t *nav, const aidnav_attitude_in_t *s)
 {
-    aidnav_attitude_pre_t p;
-    if (!nav || !s) return AIDNAV_E_ARG;
-    aidnav_attitude_prepare(&p, s);
-    return aidnav_attitude_prepared(nav, &p);
-}
-
-aidnav_status_t aidnav_attitude_prepared(aidnav_t *nav, const aidnav_attitude_pre_t *p)
-{
     aidnav_status_t st;
-    const aidnav_attitude_in_t *s;
     int step, i;
-    if (!nav || !p) return AIDNAV_E_ARG;
-    s = &p->in;
+    if (!nav || !s) return AIDNAV_E_ARG;
     if (!fin(s->roll) || !fin(s->pitch) || !fin(s->rate[0]) || !fin(s->rate[1]) ||
         !fin(s->rate[2]))
         return AIDNAV_E_NONFINITE;
@@ -585,10 +567,8 @@ aidnav_status_t aidnav_attitude_prepared(aidnav_t *nav, const aidnav_attitude_pr
     sample_advance(nav, S_ATT, s->utime, step);
     nav->roll = s->roll;
     nav->pitch = s->pitch;
-    nav->sc_roll[0] = p->sc_roll[0];
-    nav->sc_roll[1] = p->sc_roll[1];
-    nav->sc_pitch[0] = p->sc_pitch[0];
-    nav->sc_pitch[1] = p->sc_pitch[1];
+    aidnav_sincos(nav->roll, &nav->sc_roll[0], &nav->sc_roll[1]);
+    aidnav_sincos(nav->pitch, &nav->sc_pitch[0], &nav->sc_pitch[1]);
     for (i = 0; i < 3; i++) nav->rate[i] = s->rate[i];
     nav->have_attitude = 1;
     nav->t_attitude = s->utime;

@@ -163,21 +163,6 @@ typedef struct {
     double rate[3];                /* rad/s, body rate relative inertial space */
 } aidnav_attitude_in_t;
 
-/*
- * An attitude sample with the part of its step that depends on the sample
- * alone done ahead: sin and cos of its roll and pitch (aidnav_sincos).
- * aidnav_attitude_prepare needs no navigator, so a caller may run it in
- * another thread (aidnav-smooth's reader) while the navigator works on the
- * samples before; aidnav_attitude_prepared(nav, p) is then
- * aidnav_attitude(nav, &p->in) bit for bit (aidnav_attitude is the two
- * calls).  Change p->in only through aidnav_attitude_prepare.
- */
-typedef struct {
-    aidnav_attitude_in_t in;
-    double sc_roll[2];             /* sin, cos of in.roll */
-    double sc_pitch[2];            /* sin, cos of in.pitch */
-} aidnav_attitude_pre_t;
-
 typedef struct {
     int64_t utime;
     double heading;                /* rad, magnetic, any value (wrapped) */
@@ -337,10 +322,6 @@ aidnav_status_t aidnav_init(aidnav_t *nav, const aidnav_config_t *cfg,
                             const lkf_storage_t *store);
 
 aidnav_status_t aidnav_attitude(aidnav_t *nav, const aidnav_attitude_in_t *s);
-/* p->in = *s (s may be &p->in) and its trigonometry; any values (a bad
- * sample is refused by aidnav_attitude_prepared, as by aidnav_attitude). */
-void aidnav_attitude_prepare(aidnav_attitude_pre_t *p, const aidnav_attitude_in_t *s);
-aidnav_status_t aidnav_attitude_prepared(aidnav_t *nav, const aidnav_attitude_pre_t *p);
 aidnav_status_t aidnav_heading(aidnav_t *nav, const aidnav_heading_in_t *s);
 /* The same, reporting the update's innovation in *res (may be NULL; filled
  * only on AIDNAV_OK).  aidnav_heading is aidnav_heading_r with res = NULL. */

@@ -16,7 +16,6 @@
 
 #include "aidnav.h"
 #include "aidnav_store_file.h"
-#include "aidnav_trig.h"
 #include "aidnav_store_mem.h"
 #include "testmission.h"
 
@@ -513,54 +512,6 @@ static void smooth_hook_sees_every_record_and_leaves_the_solutions_bit_identical
     }
 }
 
-/* aidnav_attitude_prepare (here in place, as aidnav-smooth's reader thread
- * does) + aidnav_attitude_prepared is aidnav_attitude bit for bit: every
- * smoothed solution and the navigator's final state; the prepared values
- * are aidnav_sincos's; a bad sample is refused the same way. */
-static uint8_t SNAP_A[sizeof(aidnav_t) + 64], SNAP_B[sizeof(aidnav_t) + 64];
-static void prepared_attitude_samples_give_the_same_bits(void **st)
-{
-    tm_config_t tc; aidnav_config_t cfg; long k, nref;
-    aidnav_attitude_pre_t p; aidnav_attitude_in_t a = {0};
-    double sn, cs;
-    aidnav_status_t s1, s2;
-    (void)st;
-    tm_config_default(&tc); aidnav_config_default(&cfg);
-    tc.duration = 900;
-    tc.gap_start = 500; tc.gap_len = 120;
-    run_truth(&tc, &cfg);
-    nref = NS;
-    memcpy(SMOO_REF, SMOO, sizeof(aidnav_solution_t) * (size_t)nref);
-    assert_int_equal(aidnav_snapshot(&NAV, SNAP_A, sizeof SNAP_A), AIDNAV_OK);
-    tc.attitude_prepared = 1;
-    run_truth(&tc, &cfg);
-    assert_int_equal(NS, nref);
-    for (k = 0; k < NS; k++) assert_memory_equal(&SMOO[k], &SMOO_REF[k], sizeof SMOO[k]);
-    assert_int_equal(aidnav_snapshot(&NAV, SNAP_B, sizeof SNAP_B), AIDNAV_OK);
-    assert_memory_equal(SNAP_A, SNAP_B, sizeof SNAP_A);
-    /* the values, copied or in place */
-    a.utime = NAV.t_prev + 20000; a.roll = -2.5; a.pitch = 1.2;
-    aidnav_attitude_prepare(&p, &a);
-    assert_memory_equal(&p.in, &a, sizeof a);
-    aidnav_sincos(a.roll, &sn, &cs);
-    assert_memory_equal(&p.sc_roll[0], &sn, sizeof sn);
-    assert_memory_equal(&p.sc_roll[1], &cs, sizeof cs);
-    aidnav_sincos(a.pitch, &sn, &cs);
-    assert_memory_equal(&p.sc_pitch[0], &sn, sizeof sn);
-    assert_memory_equal(&p.sc_pitch[1], &cs, sizeof cs);
-    /* refused as by aidnav_attitude, the state unchanged */
-    a.roll = NAN;
-    aidnav_attitude_prepare(&p, &a);
-    s1 = aidnav_attitude_prepared(&NAV, &p);
-    s2 = aidnav_attitude(&NAV, &a);
-    assert_int_equal(s1, AIDNAV_E_NONFINITE);
-    assert_int_equal(s2, s1);
-    assert_int_equal(aidnav_snapshot(&NAV, SNAP_A, sizeof SNAP_A), AIDNAV_OK);
-    assert_memory_equal(SNAP_A, SNAP_B, sizeof SNAP_A);
-    assert_int_equal(aidnav_attitude_prepared(NULL, &p), AIDNAV_E_ARG);
-    assert_int_equal(aidnav_attitude_prepared(&NAV, NULL), AIDNAV_E_ARG);
-}
-
 static void bad_samples_return_a_status_and_leave_the_state_byte_identical(void **st)
 {
     static aidnav_t before;
@@ -699,7 +650,6 @@ int main(void)
         cmocka_unit_test(results_do_not_depend_on_how_often_outputs_are_requested),
         cmocka_unit_test(a_restored_or_resumed_navigator_smooths_like_the_uninterrupted_run),
         cmocka_unit_test(smooth_hook_sees_every_record_and_leaves_the_solutions_bit_identical),
-        cmocka_unit_test(prepared_attitude_samples_give_the_same_bits),
         cmocka_unit_test(bad_samples_return_a_status_and_leave_the_state_byte_identical),
         cmocka_unit_test(storage_failure_returns_a_status_and_leaves_the_state_byte_identical),
         cmocka_unit_test(foreign_truncated_or_other_config_storage_files_are_rejected),

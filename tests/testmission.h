@@ -53,7 +53,6 @@ typedef struct {
     double gap_start, gap_len;                    /* no sample at all (a logger outage) */
     int noise;                /* 0: noise-free sensors (exactness tests) */
     int roll_pitch_motion;
-    int attitude_prepared;    /* 1: aidnav_attitude_prepare (in place) + _prepared */
 } tm_config_t;
 
 typedef struct {
@@ -208,14 +207,7 @@ static inline int tm_run(const tm_config_t *c, aidnav_t *nav, tm_observer_fn obs
             m.roll = phi + ns * rp * tm_normal(&rng);
             m.pitch = th + ns * rp * tm_normal(&rng);
             for (k = 0; k < 3; k++) m.rate[k] = wib[k];
-            if (c->attitude_prepared) {
-                aidnav_attitude_pre_t p;
-                p.in = m;
-                aidnav_attitude_prepare(&p, &p.in);
-                ev.kind = 0; ev.status = aidnav_attitude_prepared(nav, &p);
-            } else {
-                ev.kind = 0; ev.status = aidnav_attitude(nav, &m);
-            }
+            ev.kind = 0; ev.status = aidnav_attitude(nav, &m);
             refused += ev.status != AIDNAV_OK;
             if (obs) obs(ctx, nav, &ev);
         }

@@ -59,8 +59,6 @@ extern const char *const smooth_kind_channel[SK_N];
 /* One sample of any input type, as the core takes it (kind: SK_*). */
 typedef union {
     aidnav_attitude_in_t att;
-    aidnav_attitude_pre_t attp;        /* att (its first member) prepared:
-                                        * aidnav_attitude_prepare(&u.attp, &u.att) */
     aidnav_depth_in_t depth;
     aidnav_dvl_in_t dvl;
     aidnav_heading_in_t heading;

@@ -1351,7 +1351,7 @@ static int forward(run_t *r, smooth_merge_t *m, smooth_sample_t *carry, int *hav
         }
         aidnav_fix_result_t res;
         switch (s.kind) {
-        case SK_ATTITUDE: st = aidnav_attitude_prepared(&r->nav, &s.u.attp); break;
+        case SK_ATTITUDE: st = aidnav_attitude(&r->nav, &s.u.att); break;
         case SK_DEPTH: st = aidnav_depth(&r->nav, &s.u.depth); break;
         case SK_DVL: st = aidnav_dvl(&r->nav, &s.u.dvl); break;
         case SK_HEADING: st = aidnav_heading(&r->nav, &s.u.heading); break;

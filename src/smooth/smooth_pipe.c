@@ -73,7 +73,6 @@ static void *feed_main(void *arg)
             f->pc = NULL;
             return NULL;
         }
-        if (s.kind == SK_ATTITUDE) aidnav_attitude_prepare(&s.u.attp, &s.u.att);
         f->pc->s[f->pc->n++] = s;
         if (f->pc->n == SMOOTH_FEED_CHUNK) {
             producer_publish(f, f->pc, 1);
@@ -132,10 +131,7 @@ int smooth_feed_next(smooth_feed_t *f, smooth_sample_t *s)
 {
     if (!f->threaded) {
         const int r = smooth_merge_next(f->m, s);
-        if (r == 1) {
-            f->used[s->kind]++;
-            if (s->kind == SK_ATTITUDE) aidnav_attitude_prepare(&s->u.attp, &s->u.att);
-        }
+        if (r == 1) f->used[s->kind]++;
         return r;
     }
     if (f->ended) return f->end_rr;

@@ -86,9 +86,7 @@ typedef struct {
  * 0, or -1 (the thread could not start; err set). */
 int smooth_feed_start(smooth_feed_t *f, smooth_merge_t *m, int threads, char *err, size_t errlen);
 /* As smooth_merge_next: the next sample 1; none left 0; read error -1
- * (m->err; m is the caller's again after 0 or -1).  An attitude sample
- * comes prepared (s->u.attp, aidnav_attitude_prepare: its trigonometry
- * done in the reader thread; give it to aidnav_attitude_prepared). */
+ * (m->err; m is the caller's again after 0 or -1). */
 int smooth_feed_next(smooth_feed_t *f, smooth_sample_t *s);
 /* Samples of kind k handed out so far (m->used[k] of one thread). */
 uint64_t smooth_feed_used(const smooth_feed_t *f, int k);
