@@ -353,9 +353,13 @@ def test_ctrl_c_cancels_and_leaves_the_manifest_consistent(tree, reference, tmp_
     # a cluster of its own (the slow smoother is found through the workers' AIDNAV_BIN)
     # a session of its own: Ctrl-C at a terminal goes to the whole process group
     # (the CLI, its LocalCluster's workers, the smoothers they run)
+    # SIGINT's default disposition, as at a terminal: a suite started in the
+    # background of a non-interactive shell (`... &`, nohup) inherits it
+    # ignored, and the CLI, its workers and smoothers would all ignore it
     proc = subprocess.Popen([str(BIN / "aidnav-batch"), str(tree), "--out", str(out), "--workers", "2",
                              "--no-dashboard"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+                            text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     t0 = time.monotonic()
     while time.monotonic() - t0 < 120 and proc.poll() is None:
         if (out / "batch.json").exists() and manifest(out)["missions"]:
