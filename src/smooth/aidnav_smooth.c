@@ -392,15 +392,37 @@ static int encode_lcmgen(uint8_t *p, int8_t kind, const smooth_epoch_t *e)
 /* Epoch e as the nav_t of kind `kind` (0 NAV_DEADRECKON, 1 NAV_FILTERED,
  * 2 NAV_SMOOTHED: also the index of r->written) on `channel` (EM: during
  * smooth_deliver only). */
-static int write_nav(run_t *r, char *err, const char *channel, size_t cl, int kind,
-                     const smooth_epoch_t *e)
+/* Room in outbuf for one event on a channel of cl bytes (flushed first if
+ * need be): where it starts, or NULL (err says why). */
+static uint8_t *event_room(run_t *r, char *err, size_t cl)
 {
     if (cl > 32 || (OUT_BUF - outlen < LCMLOG_HEADER + 32 + 256 && out_flush(r) != 0)) {
         snprintf(err, ERRLEN, "%s: write error: %s", r->out_tmp,
                  cl > 32 ? "channel name too long" : strerror(errno));
-        return -1;
+        return NULL;
     }
-    uint8_t *buf = outbuf + outlen;
+    return outbuf + outlen;
+}
+
+/* The event at buf (its n data bytes after the channel, its utime at buf +
+ * 12 set by the caller): the rest of its header and its channel; counted. */
+static void event_close(uint8_t *buf, const char *channel, size_t cl, int kind, size_t n)
+{
+    put_be(buf, LCMLOG_SYNC, 4);
+    put_be(buf + 4, (uint64_t)EM.log->eventcount, 8);
+    put_be(buf + 20, cl, 4);
+    put_be(buf + 24, (uint64_t)n, 4);
+    memcpy(buf + LCMLOG_HEADER, channel, cl);
+    outlen += LCMLOG_HEADER + cl + n;
+    EM.log->eventcount++;
+    EM.written[kind]++;
+}
+
+static int write_nav(run_t *r, char *err, const char *channel, size_t cl, int kind,
+                     const smooth_epoch_t *e)
+{
+    uint8_t *buf = event_room(r, err, cl);
+    if (!buf) return -1;
     int n;
     if (nav_direct) {
         aidnav_nav_t m;
@@ -413,15 +435,8 @@ static int write_nav(run_t *r, char *err, const char *channel, size_t cl, int ki
         snprintf(err, ERRLEN, "%s: cannot encode a nav_t", r->out_tmp);
         return -1;
     }
-    put_be(buf, LCMLOG_SYNC, 4);
-    put_be(buf + 4, (uint64_t)EM.log->eventcount, 8);
     put_be(buf + 12, (uint64_t)e->utime, 8);   /* the nav_t's utime */
-    put_be(buf + 20, cl, 4);
-    put_be(buf + 24, (uint64_t)n, 4);
-    memcpy(buf + LCMLOG_HEADER, channel, cl);
-    outlen += LCMLOG_HEADER + cl + (size_t)n;
-    EM.log->eventcount++;
-    EM.written[kind]++;
+    event_close(buf, channel, cl, kind, (size_t)n);
     return 0;
 }
 
@@ -430,22 +445,11 @@ static int write_nav(run_t *r, char *err, const char *channel, size_t cl, int ki
 static int write_nav_bytes(run_t *r, char *err, const char *channel, size_t cl, int kind,
                            const uint8_t *nav)
 {
-    if (cl > 32 || (OUT_BUF - outlen < LCMLOG_HEADER + 32 + 256 && out_flush(r) != 0)) {
-        snprintf(err, ERRLEN, "%s: write error: %s", r->out_tmp,
-                 cl > 32 ? "channel name too long" : strerror(errno));
-        return -1;
-    }
-    uint8_t *buf = outbuf + outlen;
-    put_be(buf, LCMLOG_SYNC, 4);
-    put_be(buf + 4, (uint64_t)EM.log->eventcount, 8);
+    uint8_t *buf = event_room(r, err, cl);
+    if (!buf) return -1;
     memcpy(buf + 12, nav + 8, 8);       /* the nav_t's utime, big-endian already */
-    put_be(buf + 20, cl, 4);
-    put_be(buf + 24, SMOOTH_NAV_SIZE, 4);
-    memcpy(buf + LCMLOG_HEADER, channel, cl);
     memcpy(buf + LCMLOG_HEADER + cl, nav, SMOOTH_NAV_SIZE);
-    outlen += LCMLOG_HEADER + cl + SMOOTH_NAV_SIZE;
-    EM.log->eventcount++;
-    EM.written[kind]++;
+    event_close(buf, channel, cl, kind, SMOOTH_NAV_SIZE);
     return 0;
 }
 
@@ -605,17 +609,13 @@ __attribute__((always_inline))     /* kind a constant at every call */
 static inline int put_epoch(run_t *r, smooth_out_t *o, int kind, const smooth_epoch_t *e)
 {
     static const char *const ch[3] = {"NAV_DEADRECKON", "NAV_FILTERED", "NAV_SMOOTHED"};
-    smooth_out_item_t *it;
     if (log_in_build) {
         if (write_nav(r, build_err, ch[kind], strlen(ch[kind]), kind, e) != 0) return BUILD_FAILED;
         if (kind != 2) return 0;
-        it = smooth_out_next(o);
-        it->kind = ITEM_EXPORT;
-        it->nbytes = 0;
-        it->u.e = *e;
-    } else if (kind == 2) {
-        it = smooth_out_next(o);
-        it->kind = 2;
+    }
+    if (kind == 2) {               /* the epoch itself: the emit writes and exports it, or exports it */
+        smooth_out_item_t *it = smooth_out_next(o);
+        it->kind = log_in_build ? ITEM_EXPORT : 2;
         it->nbytes = 0;
         it->u.e = *e;
     } else {
@@ -680,16 +680,11 @@ static int on_smoothed_build(void *ctx, smooth_out_t *o, const aidnav_solution_t
     if (r->recov_cursor < r->nrecov && r->recov[r->recov_cursor].t == sm.utime &&
         recovery_is_step(&r->recov[r->recov_cursor]))
         sm.flags |= SMOOTH_F_FIX_STEP;
-    /* the filtered epoch's vertical velocity is the smoothed one's (in no
-     * nav_t: the epochs carry it alike) */
-    int have_vd = 0;
-    if (r->have_prev && sm.utime > r->prev.utime) {
+    /* the vertical velocity, for the exports (no nav_t carries one) */
+    if (r->have_prev && sm.utime > r->prev.utime)
         sm.velocity[2] = (sm.depth - r->prev.depth) / ((double)(sm.utime - r->prev.utime) * 1e-6);
-        have_vd = 1;
-    } else if (r->have_prev) {
+    else if (r->have_prev)
         sm.velocity[2] = r->prev.velocity[2];
-        have_vd = 1;
-    }
     int rc;
     if (r->grid_us > 0) {
         if (!r->have_prev) {
@@ -715,7 +710,6 @@ static int on_smoothed_build(void *ctx, smooth_out_t *o, const aidnav_solution_t
     if ((rc = put_epoch(r, o, 0, &e)) != 0) return rc;
     epoch_from_solution(&e, &sdp->filt, sdp);
     e.flags |= seg;
-    if (have_vd) e.velocity[2] = sm.velocity[2];
     if ((rc = put_epoch(r, o, 1, &e)) != 0) return rc;
     if (r->grid_us == 0 && (rc = put_epoch(r, o, 2, &sm)) != 0) return rc;
     r->prev = sm;

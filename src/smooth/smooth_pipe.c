@@ -10,6 +10,19 @@
 #include <string.h>
 #include <unistd.h>
 
+/* Start fn(arg) in thread *t with every signal blocked in it (SIGINT and
+ * SIGTERM, on which aidnav-smooth removes its temporaries, are taken by the
+ * main thread): pthread_create's result. */
+static int start_thread(pthread_t *t, void *(*fn)(void *), void *arg)
+{
+    sigset_t all, old;
+    sigfillset(&all);
+    pthread_sigmask(SIG_SETMASK, &all, &old);
+    const int rc = pthread_create(t, NULL, fn, arg);
+    pthread_sigmask(SIG_SETMASK, &old, NULL);
+    return rc;
+}
+
 /* ---- the ring ------------------------------------------------------------ */
 
 /* A free chunk for the producer, emptied; NULL when told to stop. */
@@ -100,13 +113,7 @@ int smooth_feed_start(smooth_feed_t *f, smooth_merge_t *m, int threads, char *er
     pthread_mutex_init(&f->mu, NULL);
     pthread_cond_init(&f->filled, NULL);
     pthread_cond_init(&f->freed, NULL);
-    /* signals (SIGINT, SIGTERM: aidnav-smooth removes its temporaries)
-     * are taken by the main thread */
-    sigset_t all, old;
-    sigfillset(&all);
-    pthread_sigmask(SIG_SETMASK, &all, &old);
-    const int rc = pthread_create(&f->thread, NULL, feed_main, f);
-    pthread_sigmask(SIG_SETMASK, &old, NULL);
+    const int rc = start_thread(&f->thread, feed_main, f);
     if (rc != 0) {
         snprintf(err, errlen, "cannot start the reader thread: %s", strerror(rc));
         m->say = NULL;
@@ -261,11 +268,7 @@ int smooth_out_start(smooth_out_t *o, int threads, smooth_out_build_fn build,
     pthread_mutex_init(&o->mu, NULL);
     pthread_cond_init(&o->filled, NULL);
     pthread_cond_init(&o->freed, NULL);
-    sigset_t all, old;
-    sigfillset(&all);
-    pthread_sigmask(SIG_SETMASK, &all, &old);
-    const int rc = pthread_create(&o->thread, NULL, out_main, o);
-    pthread_sigmask(SIG_SETMASK, &old, NULL);
+    const int rc = start_thread(&o->thread, out_main, o);
     if (rc != 0) {
         snprintf(err, errlen, "cannot start the output thread: %s", strerror(rc));
         pthread_mutex_destroy(&o->mu);
@@ -460,11 +463,7 @@ int smooth_wr_start(smooth_wr_t *w, int threads, char *err, size_t errlen)
     pthread_mutex_init(&w->mu, NULL);
     pthread_cond_init(&w->work, NULL);
     pthread_cond_init(&w->done, NULL);
-    sigset_t all, old;
-    sigfillset(&all);
-    pthread_sigmask(SIG_SETMASK, &all, &old);
-    const int rc = pthread_create(&w->thread, NULL, wr_main, w);
-    pthread_sigmask(SIG_SETMASK, &old, NULL);
+    const int rc = start_thread(&w->thread, wr_main, w);
     if (rc != 0) {
         snprintf(err, errlen, "cannot start the writer thread: %s", strerror(rc));
         pthread_mutex_destroy(&w->mu);
