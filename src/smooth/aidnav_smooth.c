@@ -578,7 +578,7 @@ static void held_run_end(run_t *r, int64_t t)
 /* With exports (their text and writes the most work of the emit stage), the
  * build stage writes the output log itself (the same write_nav, flushes,
  * sizes) and hands the emit stage the smoothed epochs for the exports only;
- * without, it encodes 2 events in 3 and the emit stage writes (smooth_pipe.h).
+ * without, it encodes every event's nav_t and the emit stage writes (smooth_pipe.h).
  * --threads 1: the log as with exports (write_nav straight to the buffer, no
  * item in between: the calls of the one-thread program before the split). */
 static int log_in_build;
@@ -592,11 +592,12 @@ static int on_smoothed_emit(void *ctx, const smooth_out_item_t *it)
         snprintf(r->err, sizeof r->err, "%s", r->x.err);
         return 1;
     }
-    if (it->kind == 2) return emit_smoothed(r, &it->u.e) != 0;
     if (it->nbytes) {
         if (it->kind == 0) return WRITE_NAV_BYTES(r, r->err, "NAV_DEADRECKON", 0, it->u.bytes) != 0;
-        return WRITE_NAV_BYTES(r, r->err, "NAV_FILTERED", 1, it->u.bytes) != 0;
+        if (it->kind == 1) return WRITE_NAV_BYTES(r, r->err, "NAV_FILTERED", 1, it->u.bytes) != 0;
+        return WRITE_NAV_BYTES(r, r->err, "NAV_SMOOTHED", 2, it->u.bytes) != 0;
     }
+    if (it->kind == 2) return emit_smoothed(r, &it->u.e) != 0;
     if (it->kind == 0) return WRITE_NAV(r, r->err, "NAV_DEADRECKON", 0, &it->u.e) != 0;
     return WRITE_NAV(r, r->err, "NAV_FILTERED", 1, &it->u.e) != 0;
 }
@@ -613,9 +614,9 @@ static inline int put_epoch(run_t *r, smooth_out_t *o, int kind, const smooth_ep
         if (write_nav(r, build_err, ch[kind], strlen(ch[kind]), kind, e) != 0) return BUILD_FAILED;
         if (kind != 2) return 0;
     }
-    if (kind == 2) {               /* the epoch itself: the emit writes and exports it, or exports it */
+    if (log_in_build) {            /* the smoothed epoch itself, for the exports */
         smooth_out_item_t *it = smooth_out_next(o);
-        it->kind = log_in_build ? ITEM_EXPORT : 2;
+        it->kind = ITEM_EXPORT;
         it->nbytes = 0;
         it->u.e = *e;
     } else {

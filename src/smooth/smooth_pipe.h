@@ -115,14 +115,16 @@ void smooth_feed_stop(smooth_feed_t *f);
  * What each stage does is the caller's choice (aidnav_smooth.c), made from
  * the per-thread profile of the 6 h mission (perf, 2 cores; the writes'
  * kernel time stays with whichever thread writes a file):
- *   - no exports: build also encodes the dead reckoning's and the filtered
- *     nav_t (2 events in 3) into the item (the payload: their epochs serve
- *     nothing else); emit encodes the smoothed ones, puts every event's
- *     header with the log's event number and does the 1 MB writes.  The two
- *     threads then both busy through the delivery (6 h mission, perf at
- *     4 kHz, medians of 5 runs on a shared 2-core machine: the delivery
- *     145 -> 104 ms; output thread 522 -> 306 samples, calling thread
- *     208 -> 330, its share including the temporaries' removal after it).
+ *   - no exports: build also encodes every nav_t (dead reckoning,
+ *     filtered, smoothed) into the item (the payload: the epochs serve
+ *     nothing else); emit puts every event's header with the log's event
+ *     number around it and does the 1 MB writes.  (Session 8 split it 2
+ *     events in 3 with the smoothed ones encoded by emit: the delivery
+ *     145 -> 104 ms.  Session 9 measured emit the longer stage then, 49 ms
+ *     of a 62 ms delivery against build's 37 ms plus the temporaries'
+ *     removal after it, perf at 4 kHz; with the third encode in build the
+ *     6 h run is 2 % faster: median of 20 alternating pairs 0.980, medians
+ *     0.320 -> 0.306 s.)
  *   - with exports (CSV, SBET, fnv, GeoJSON: their text and writes as much
  *     work as all the rest): build writes the output log itself, emit gets
  *     the smoothed epochs for the exports only.
