@@ -32,6 +32,17 @@ ratio: on a loaded machine the wall ratio carries the load, the CPU ratio
 much less of it.  --baseline runs another aidnav-smooth (an earlier build)
 in the same rounds: before and after under the same load.
 
+Seven rounds, not five (session 9): this machine's two vCPUs run, for
+minutes at a time, in one of two states.  In one, aidnav-smooth's threads
+each run at their one-thread speed (6 h mission about 0.30 s).  In the
+other its two-thread run takes 0.40-0.46 s with a third more CPU time, while
+the one-thread run and the peer keep their times; per function (perf, the
+two states compared) the stages that touch freshly read or written buffers
+slow 2-4x (the reader's header checks, the delivery's build), the
+arithmetic 1.0-1.3x: the two vCPUs then share one core's caches, it seems.
+The best of more rounds is likelier to include the first state for every
+program; the medians show the second.
+
 build/bench/smooth.json leads with the ratios of aidnav-smooth's wall time
 to its peers' (ratio_vs_liblcm_read, ratio_vs_cat; per mission, without and
 with the exports), then the peak RSS, then the absolute times and rates.
@@ -120,7 +131,7 @@ def main():
     ap.add_argument("--bin", required=True)
     ap.add_argument("--work", required=True)
     ap.add_argument("--out", required=True)
-    ap.add_argument("--runs", type=int, default=5, help="rounds per mission (best-of-N)")
+    ap.add_argument("--runs", type=int, default=7, help="rounds per mission (best-of-N)")
     ap.add_argument("--hours", default=",".join(map(str, HOURS)), help="missions, comma-separated")
     ap.add_argument("--maxrss", required=True, help="the build/bench/maxrss launcher")
     ap.add_argument("--peer", required=True, help="the build/bench/lcm_read_peer program")
