@@ -633,11 +633,36 @@ static inline int put_epoch(run_t *r, smooth_out_t *o, int kind, const smooth_ep
 static struct {
     side_rec_t rec[SIDE_BLOCK];
     size_t n, i;
+    uint64_t off;                  /* file offset of rec[0] */
+    int punch;                     /* drop what was read (punch_behind) */
+    uint64_t store_punched;        /* storage records dropped so far */
 } SB;
+
+/* The temporaries' parts this delivery has read for the last time go to
+ * the writer thread to be dropped (smooth_wr_punch): the side block just
+ * used up, and the storage records below both of the store's block buffers
+ * (the core's delivery reads them forward, once).  Only our own
+ * temporaries (not --keep-storage, not --records' side file, not with
+ * --cross-cov, which reads the side file itself), only with the thread. */
+static void punch_behind(run_t *r)
+{
+    const size_t rs = r->fs.hdr.record_size;
+    uint64_t lo = UINT64_MAX;
+    smooth_wr_punch(&W, WR_SIDE, SB.off, (uint64_t)SB.n * sizeof SB.rec[0]);
+    for (int b = 0; b < 2; b++)
+        if (r->fs.blk[b].n && r->fs.blk[b].first < lo) lo = r->fs.blk[b].first;
+    if (lo != UINT64_MAX && lo > SB.store_punched) {
+        smooth_wr_punch(&W, WR_STORE, AIDNAV_FILE_HEADER_SIZE + SB.store_punched * rs,
+                        (lo - SB.store_punched) * rs);
+        SB.store_punched = lo;
+    }
+}
 
 static const side_rec_t *side_next(run_t *r)
 {
     if (SB.i == SB.n) {
+        if (SB.punch && SB.n) punch_behind(r);
+        SB.off += (uint64_t)SB.n * sizeof SB.rec[0];
         SB.i = 0;
         SB.n = fread(SB.rec, sizeof SB.rec[0], SIDE_BLOCK, r->side);
         if (SB.n == 0) return NULL;
@@ -739,6 +764,8 @@ static aidnav_status_t smooth_deliver(run_t *r)
     memset(&EM, 0, sizeof EM);
     log_in_build = r->x.csv || r->x.sbet || r->x.fnv || r->x.geojson || r->threads < 2;
     SB.n = SB.i = 0;
+    SB.off = SB.store_punched = 0;
+    SB.punch = W.started && !r->keep && r->side_path[0] && r->store_path[0] && !r->xc.active;
     EM.log = r->log;
     ORIG.origin_deg[0] = r->origin_lat / DEG;
     ORIG.origin_deg[1] = r->origin_lon / DEG;

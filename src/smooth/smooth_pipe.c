@@ -5,6 +5,7 @@
 #include "smooth_pipe.h"
 
 #include <errno.h>
+#include <fcntl.h>
 #include <signal.h>
 #include <stdio.h>
 #include <string.h>
@@ -369,7 +370,12 @@ static void wr_do_front(smooth_wr_t *w)
     const int skip = st->failed;
     int errnum = 0, rc = 0;
     if (w->threaded) pthread_mutex_unlock(&w->mu);
-    if (!skip) rc = wr_write(j, w->buf[ji], &errnum);
+    if (j->punch) {
+        if (!skip) (void)fallocate(j->fd, FALLOC_FL_PUNCH_HOLE | FALLOC_FL_KEEP_SIZE, (off_t)j->off,
+                                   (off_t)j->len);
+    } else if (!skip) {
+        rc = wr_write(j, w->buf[ji], &errnum);
+    }
     if (w->threaded) pthread_mutex_lock(&w->mu);
     if (rc != 0 && !st->failed) {
         st->failed = 1;
@@ -427,6 +433,7 @@ static int wr_submit(smooth_wr_t *w, uint32_t ji, int s, int fd, uint64_t off, s
     j->fd = fd;
     j->off = off;
     j->len = len;
+    j->punch = 0;
     wr_lock(w);
     const int failed = w->st[s].failed;
     if (failed) {
@@ -504,6 +511,30 @@ static int wr_put_fd(smooth_wr_t *w, int s, int fd, const void *buf, size_t len,
         len -= n;
     }
     return 0;
+}
+
+int smooth_wr_punch(smooth_wr_t *w, int s, uint64_t off, uint64_t len)
+{
+    uint32_t ji;
+    if (!w->threaded || len == 0) return 0;
+    if (wr_acquire(w, s, &ji) != 0) return -1;
+    smooth_wr_job_t *j = &w->job[ji];
+    wr_lock(w);
+    const int failed = w->st[s].failed;
+    if (failed) {
+        w->freel[w->nfree++] = ji;
+    } else {
+        j->stream = s;
+        j->fd = w->st[s].fd;
+        j->off = off;
+        j->len = (size_t)len;
+        j->punch = 1;
+        w->q[(w->qhead + w->qcount) % SMOOTH_WR_BUFS] = ji;
+        w->qcount++;
+        pthread_cond_signal(&w->work);
+    }
+    wr_unlock(w);
+    return failed ? -1 : 0;
 }
 
 int smooth_wr_put(smooth_wr_t *w, int s, const void *buf, size_t len, uint64_t off)

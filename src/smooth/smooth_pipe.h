@@ -249,6 +249,7 @@ typedef struct {
     int fd;
     uint64_t off;
     size_t len;
+    int punch;                         /* not a write: drop [off, off + len) (smooth_wr_punch) */
 } smooth_wr_job_t;
 
 typedef struct {
@@ -279,6 +280,16 @@ void smooth_wr_open(smooth_wr_t *w, int s, int fd, uint64_t off);
 /* Queue len bytes (copied) at offset off of stream s's file.  0, or -1:
  * stream s has failed (smooth_wr_error). */
 int smooth_wr_put(smooth_wr_t *w, int s, const void *buf, size_t len, uint64_t off);
+/* Drop bytes [off, off + len) of stream s's file, behind the stream's
+ * queued writes (not a batch smooth_wr_append is still filling: that one
+ * is queued when full, or at the barrier) with fallocate
+ * FALLOC_FL_PUNCH_HOLE, the file's size kept: for the
+ * parts of a temporary that nothing reads again, so that their page cache
+ * is freed by the writer thread while the caller works, not by the caller
+ * when it removes the file (6 h mission: 9 ms at the end of the run).  Best
+ * effort: a refusal is ignored and the stream does not fail.  Without the
+ * thread it does nothing.  0, or -1 when stream s has failed. */
+int smooth_wr_punch(smooth_wr_t *w, int s, uint64_t off, uint64_t len);
 /* Append len bytes to stream s (into its batch, written when full).  0/-1. */
 int smooth_wr_append(smooth_wr_t *w, int s, const void *buf, size_t len);
 /* Stream s's batch handed over, and every write of s overlapping

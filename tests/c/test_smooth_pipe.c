@@ -4,7 +4,8 @@
  * core store through its caller I/O (aidnav_store_file.h) and a batched
  * stream of side records reach their files with the same bytes as written
  * in order, reads after the barrier see every earlier write, and a failed
- * write is reported on its stream (offset, errno) and only there.
+ * write is reported on its stream (offset, errno) and only there; a punch
+ * drops its range of the file and nothing else.
  * The reader thread of smooth_pipe.c (smooth_feed_*) is tested through
  * aidnav-smooth (tests/python/test_smooth_threads.py): its merge is stubbed.
  */
@@ -115,6 +116,51 @@ static void writes_reach_the_files_in_order(int threads)
     unlink(dp);
 }
 
+/* smooth_wr_punch: behind the stream's queued writes, the range is dropped
+ * (reads as zeros), the rest and the file's size are kept; without the
+ * thread it does nothing. */
+static void punch_drops_only_its_range(int threads)
+{
+    char dp[] = "/tmp/aidnav-test-pipe-XXXXXX";
+    static uint8_t buf[3u << 20], got[3u << 20];
+    char err[200];
+    const int fd = mkstemp(dp);
+    assert_true(fd >= 0);
+    pattern(buf, sizeof buf, 11, 5);
+    assert_int_equal(smooth_wr_start(&W, threads, err, sizeof err), 0);
+    smooth_wr_open(&W, 1, fd, 0);
+    /* six full batches, queued (not waited for): the punches come after them */
+    assert_int_equal(smooth_wr_append(&W, 1, buf, sizeof buf), 0);
+    /* one page-aligned megabyte and one unaligned range */
+    assert_int_equal(smooth_wr_punch(&W, 1, 0, 1u << 20), 0);
+    assert_int_equal(smooth_wr_punch(&W, 1, (2u << 20) + 100, 5000), 0);
+    assert_int_equal(smooth_wr_barrier(&W, 1, 0, UINT64_MAX), 0);
+    smooth_wr_stop(&W);
+    assert_int_equal(lseek(fd, 0, SEEK_END), (off_t)sizeof buf);
+    assert_int_equal(pread(fd, got, sizeof got, 0), (ssize_t)sizeof got);
+    if (threads > 1) {
+        for (size_t i = 0; i < sizeof buf; i++) {
+            const int dropped = i < (1u << 20) || (i >= (2u << 20) + 100 && i < (2u << 20) + 5100);
+            if (got[i] != (dropped ? 0 : buf[i])) fail_msg("byte %zu: %u", i, (unsigned)got[i]);
+        }
+    } else {
+        assert_memory_equal(got, buf, sizeof buf);
+    }
+    close(fd);
+    unlink(dp);
+}
+
+static void punch_drops_only_its_range_with_the_thread(void **st)
+{
+    (void)st;
+    punch_drops_only_its_range(2);
+}
+static void punch_does_nothing_without_the_thread(void **st)
+{
+    (void)st;
+    punch_drops_only_its_range(1);
+}
+
 /* (after a failed assertion too: no thread left running into the next test) */
 static int stop_writer(void **st)
 {
@@ -196,6 +242,8 @@ int main(void)
         cmocka_unit_test_teardown(writes_reach_the_files_in_order_without_the_thread, stop_writer),
         cmocka_unit_test_teardown(a_failed_write_is_reported_on_its_stream_only_with_the_thread, stop_writer),
         cmocka_unit_test_teardown(a_failed_write_is_reported_on_its_stream_only_without_the_thread, stop_writer),
+        cmocka_unit_test_teardown(punch_drops_only_its_range_with_the_thread, stop_writer),
+        cmocka_unit_test_teardown(punch_does_nothing_without_the_thread, stop_writer),
     };
     return cmocka_run_group_tests_name("smooth_pipe", tests, NULL, NULL);
 }
