@@ -34,14 +34,17 @@ in the same rounds: before and after under the same load.
 
 Seven rounds, not five (session 9): this machine's two vCPUs run, for
 minutes at a time, in one of two states.  In one, aidnav-smooth's threads
-each run at their one-thread speed (6 h mission about 0.30 s).  In the
-other its two-thread run takes 0.40-0.46 s with a third more CPU time, while
-the one-thread run and the peer keep their times; per function (perf, the
-two states compared) the stages that touch freshly read or written buffers
-slow 2-4x (the reader's header checks, the delivery's build), the
-arithmetic 1.0-1.3x: the two vCPUs then share one core's caches, it seems.
-The best of more rounds is likelier to include the first state for every
-program; the medians show the second.
+each run at their one-thread speed (6 h mission about 0.30 s, CPU 0.52 s).
+In the other its two-thread run takes 0.43-0.50 s with a third more CPU
+time: the second vCPU adds about 8 % (all threads on one vCPU 0.50-0.54 s,
+--threads 1 0.50-0.53 s), while the one-thread run, the peer, and even two
+peers at once, one per vCPU (1.25-1.29 s each), keep their times.  So what
+slows is the traffic between the two vCPUs (the rings, the handed-over
+blocks); per function (perf, the two states compared) the stages touching
+buffers the other thread or the kernel just wrote slow 2-4x (the reader's
+header checks, the delivery's build), the arithmetic 1.0-1.3x.  The best of
+more rounds is likelier to include the first state for every program; the
+medians show the second.
 
 build/bench/smooth.json leads with the ratios of aidnav-smooth's wall time
 to its peers' (ratio_vs_liblcm_read, ratio_vs_cat; per mission, without and
