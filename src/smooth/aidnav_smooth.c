@@ -613,9 +613,7 @@ static inline int put_epoch(run_t *r, smooth_out_t *o, int kind, const smooth_ep
     if (log_in_build) {
         if (write_nav(r, build_err, ch[kind], strlen(ch[kind]), kind, e) != 0) return BUILD_FAILED;
         if (kind != 2) return 0;
-    }
-    if (log_in_build) {            /* the smoothed epoch itself, for the exports */
-        smooth_out_item_t *it = smooth_out_next(o);
+        smooth_out_item_t *it = smooth_out_next(o);   /* the smoothed epoch, for the exports */
         it->kind = ITEM_EXPORT;
         it->nbytes = 0;
         it->u.e = *e;

@@ -424,16 +424,18 @@ static int wr_acquire(smooth_wr_t *w, int s, uint32_t *ji)
     return failed ? -1 : 0;
 }
 
-/* Queue buffer ji (len bytes at off of fd, stream s): written now without a
- * thread.  0, or -1 when s has failed (ji freed). */
-static int wr_submit(smooth_wr_t *w, uint32_t ji, int s, int fd, uint64_t off, size_t len)
+/* Queue buffer ji (len bytes at off of fd, stream s; punch: the range
+ * dropped instead, smooth_wr_punch): done now without a thread.  0, or -1
+ * when s has failed (ji freed). */
+static int wr_submit(smooth_wr_t *w, uint32_t ji, int s, int fd, uint64_t off, size_t len,
+                     int punch)
 {
     smooth_wr_job_t *j = &w->job[ji];
     j->stream = s;
     j->fd = fd;
     j->off = off;
     j->len = len;
-    j->punch = 0;
+    j->punch = punch;
     wr_lock(w);
     const int failed = w->st[s].failed;
     if (failed) {
@@ -505,7 +507,7 @@ static int wr_put_fd(smooth_wr_t *w, int s, int fd, const void *buf, size_t len,
         const size_t n = len < SMOOTH_WR_BUF ? len : SMOOTH_WR_BUF;
         if (wr_acquire(w, s, &ji) != 0) return -1;
         memcpy(w->buf[ji], p, n);
-        if (wr_submit(w, ji, s, fd, off, n) != 0) return -1;
+        if (wr_submit(w, ji, s, fd, off, n, 0) != 0) return -1;
         p += n;
         off += n;
         len -= n;
@@ -518,23 +520,7 @@ int smooth_wr_punch(smooth_wr_t *w, int s, uint64_t off, uint64_t len)
     uint32_t ji;
     if (!w->threaded || len == 0) return 0;
     if (wr_acquire(w, s, &ji) != 0) return -1;
-    smooth_wr_job_t *j = &w->job[ji];
-    wr_lock(w);
-    const int failed = w->st[s].failed;
-    if (failed) {
-        w->freel[w->nfree++] = ji;
-    } else {
-        j->stream = s;
-        j->fd = w->st[s].fd;
-        j->off = off;
-        j->len = (size_t)len;
-        j->punch = 1;
-        w->q[(w->qhead + w->qcount) % SMOOTH_WR_BUFS] = ji;
-        w->qcount++;
-        pthread_cond_signal(&w->work);
-    }
-    wr_unlock(w);
-    return failed ? -1 : 0;
+    return wr_submit(w, ji, s, w->st[s].fd, off, (size_t)len, 1);
 }
 
 int smooth_wr_put(smooth_wr_t *w, int s, const void *buf, size_t len, uint64_t off)
@@ -553,7 +539,7 @@ static int wr_flush_batch(smooth_wr_t *w, int s)
     st->blen = 0;
     const uint64_t off = st->off;
     st->off += n;
-    return wr_submit(w, ji, s, st->fd, off, n);
+    return wr_submit(w, ji, s, st->fd, off, n, 0);
 }
 
 int smooth_wr_append(smooth_wr_t *w, int s, const void *buf, size_t len)
