@@ -115,7 +115,10 @@ static const char *usage_text =
 "                        are below R (default 1e-6; its later pairs are left out\n"
 "                        as negligible and counted); 0: never (exact)\n"
 "  --summary-json F      the summary as JSON (counts, gaps, recoveries, fix\n"
-"                        steps, segments, faults, exit status)\n"
+"                        steps, segments, messages written, the cross-covariance's\n"
+"                        counts, faults, exit status; \"source\": \"logs\"); with\n"
+"                        --records its own (\"source\": \"records\": the records'\n"
+"                        epochs and span, messages written, faults, exit status)\n"
 "  --threads N           1: everything in one thread; 2: the input (read,\n"
 "                        decode, merge) in a thread of its own feeding the\n"
 "                        filter, the storage and side file writes in a writer\n"
@@ -1036,6 +1039,59 @@ static int rec_copy(const char *from, const char *to, char *err, size_t n)
 }
 
 
+/* ==== --summary-json: the parts both summaries have ======================== */
+
+static void json_str(FILE *f, const char *s)
+{
+    fputc('"', f);
+    for (; *s; s++) {
+        if (*s == '"' || *s == '\\') fprintf(f, "\\%c", *s);
+        else if ((unsigned char)*s < 0x20) fprintf(f, "\\u%04x", *s);
+        else fputc(*s, f);
+    }
+    fputc('"', f);
+}
+
+/* "written" (the NAV messages of the output log) and, with --cross-cov,
+ * "cross_covariance" (the counts its summary line gives), each a line
+ * ending ",\n". */
+static void json_written_xcov(FILE *f, const run_t *r)
+{
+    fprintf(f, "  \"written\": {\"NAV_DEADRECKON\": %" PRIu64 ", \"NAV_FILTERED\": %" PRIu64
+            ", \"NAV_SMOOTHED\": %" PRIu64 "},\n", r->written[0], r->written[1], r->written[2]);
+    if (!r->xc.active) return;
+    const smooth_xcov_t *x = &r->xc;
+    fprintf(f, "  \"cross_covariance\": {\"output\": ");
+    json_str(f, x->out_path);
+    fprintf(f, ", \"picks\": %ld, \"bad_lines\": %ld, \"outside\": %" PRIu64 ", \"pairs\": %"
+            PRIu64 ", \"self_pairs\": %" PRIu64 ", \"min_separation_s\": %.6f, \"retire\": %g, "
+            "\"retired\": %" PRIu64 ", \"carries_max\": %" PRIu64 ", \"pairs_left_out\": %" PRIu64
+            "},\n", x->np, x->nbad, x->outside, x->pairs, x->self_pairs, x->min_sep_s, x->retire,
+            x->retired, x->carries_max, x->pairs_retired);
+}
+
+/* The summary of --records (its own keys: no input logs were read). */
+static int write_records_json(run_t *r, const char *dir, const navd_meta_t *meta, uint64_t count,
+                              int64_t t_last, char xl[][200], int nx, int status)
+{
+    FILE *f = fopen(r->summary_tmp, "w");
+    if (!f) return -1;
+    fprintf(f, "{\n  \"exit_status\": %d,\n  \"faults\": [", status);
+    for (int i = 0; i < nx; i++) {
+        fputs(i ? ", " : "", f);
+        json_str(f, xl[i]);
+    }
+    fprintf(f, "],\n  \"source\": \"records\",\n  \"records_dir\": ");
+    json_str(f, dir);
+    fprintf(f, ",\n  \"navd_stopped_cleanly\": %s,\n  \"epochs\": %" PRIu64
+            ", \"first_utime\": %" PRId64 ", \"last_utime\": %" PRId64 ",\n",
+            meta->state == NAVD_META_STOPPED ? "true" : "false", count, meta->t_init, t_last);
+    json_written_xcov(f, r);
+    fprintf(f, "  \"depth_held_epochs\": %" PRIu64 ", \"depth_held_longest_s\": %.6f\n}\n",
+            r->depth_held, r->depth_held_max_s);
+    return fclose(f) != 0 ? -1 : 0;
+}
+
 static int smooth_records(run_t *r, const char *dir, int quiet)
 {
     char src[1100], msg[1600];
@@ -1152,7 +1208,16 @@ static int smooth_records(run_t *r, const char *dir, int quiet)
     unlink(r->store_path);
     fclose(r->side);
     r->side = NULL;
-    if (close_outputs(r) != 0 || commit_outputs(r) != 0) return fail(r, NULL, 0, r->err);
+    if (close_outputs(r) != 0) return fail(r, NULL, 0, r->err);
+    /* --picks: bad lines and picks outside are faults (exit 3), even with --quiet */
+    char xl[2][200];
+    const int nx = smooth_xcov_faults(&r->xc, xl, 2);
+    if (r->summary_json && write_records_json(r, dir, &meta, count, t, xl, nx, nx ? 3 : 0) != 0) {
+        snprintf(msg, sizeof msg, "%s: cannot write the summary: %s", r->summary_json,
+                 strerror(errno));
+        return fail(r, NULL, 0, msg);
+    }
+    if (commit_outputs(r) != 0) return fail(r, NULL, 0, r->err);
     if (!quiet) {
         char a[40], b[40];
         fprintf(stderr, "aidnav-smooth: records of %s (%s, %" PRIu64 " epochs, %s to %s): "
@@ -1167,16 +1232,11 @@ static int smooth_records(run_t *r, const char *dir, int quiet)
                     "every output (the longest wait %.1f s)\n", r->depth_held, r->depth_held_max_s);
         smooth_xcov_summary(&r->xc, stderr);
     }
-    {
-        /* --picks: bad lines and picks outside are faults (exit 3), even with --quiet */
-        char xl[2][200];
-        const int nx = smooth_xcov_faults(&r->xc, xl, 2);
-        if (nx) {
-            fprintf(stderr, "aidnav-smooth: written, with faults in the input (exit 3):");
-            for (int i = 0; i < nx; i++) fprintf(stderr, "%s %s", i ? ";" : "", xl[i]);
-            fprintf(stderr, "\n");
-            return 3;
-        }
+    if (nx) {
+        fprintf(stderr, "aidnav-smooth: written, with faults in the input (exit 3):");
+        for (int i = 0; i < nx; i++) fprintf(stderr, "%s %s", i ? ";" : "", xl[i]);
+        fprintf(stderr, "\n");
+        return 3;
     }
     return 0;
 }
@@ -1719,17 +1779,6 @@ static void judge(const run_t *r, const smooth_merge_t *m, verdict_t *v)
     }
 }
 
-static void json_str(FILE *f, const char *s)
-{
-    fputc('"', f);
-    for (; *s; s++) {
-        if (*s == '"' || *s == '\\') fprintf(f, "\\%c", *s);
-        else if ((unsigned char)*s < 0x20) fprintf(f, "\\u%04x", *s);
-        else fputc(*s, f);
-    }
-    fputc('"', f);
-}
-
 static int write_summary_json(run_t *r, const smooth_merge_t *m, const verdict_t *v,
                               int status)
 {
@@ -1741,7 +1790,7 @@ static int write_summary_json(run_t *r, const smooth_merge_t *m, const verdict_t
         fputs(i ? ", " : "", f);
         json_str(f, v->faults[i]);
     }
-    fprintf(f, "],\n  \"events\": %" PRIu64 ",\n  \"samples\": {", v->events);
+    fprintf(f, "],\n  \"source\": \"logs\",\n  \"events\": %" PRIu64 ",\n  \"samples\": {", v->events);
     for (int k = 0; k < SK_N; k++)
         fprintf(f, "%s\"%s\": {\"used\": %" PRIu64 ", \"discarded\": %" PRIu64 ", \"late\": %"
                 PRIu64 ", \"refused\": %" PRIu64 "}", k ? ", " : "", smooth_kind_channel[k],
@@ -1753,6 +1802,7 @@ static int write_summary_json(run_t *r, const smooth_merge_t *m, const verdict_t
             r->fixes_used, r->fixes_rejected, r->recoveries, r->fixes_corrected);
     fprintf(f, "  \"depth_held_epochs\": %" PRIu64 ", \"depth_held_longest_s\": %.6f,\n",
             r->depth_held, r->depth_held_max_s);
+    json_written_xcov(f, r);
     fprintf(f, "  \"nolock_time_s\": %.3f,\n  \"segments\": [", r->nolock_time);
     for (int i = 0; i < r->nseg && i < SMOOTH_MAX_EVENTS; i++)
         fprintf(f, "%s{\"first_utime\": %" PRId64 ", \"last_utime\": %" PRId64 ", \"epochs\": %"

@@ -373,11 +373,12 @@ def test_records_of_navd_give_the_cross_covariance_of_the_logs(tmp_path):
         [f"p{i},{t},port,40.0,20.0,0.0" for i, t in enumerate(ut)]
     (tmp_path / "picks.csv").write_text("\n".join(rows) + "\n")
     a = run("aidnav-smooth", veh, ves, "-o", tmp_path / "s.lcmlog", "--picks", tmp_path / "picks.csv",
-            "--cross-cov", tmp_path / "xs.csv", "--cross-cov-min-separation", "30", "--quiet")
+            "--cross-cov", tmp_path / "xs.csv", "--cross-cov-min-separation", "30", "--quiet",
+            "--summary-json", tmp_path / "s.json")
     b = run("aidnav-smooth", "--records", tmp_path / "records", "-o", tmp_path / "r.lcmlog",
             "--picks", tmp_path / "picks.csv", "--cross-cov", tmp_path / "xr.csv",
-            "--cross-cov-min-separation", "30", "--quiet")
-    assert a.returncode == 3 and b.returncode == 3      # the pick after the end, the gap
+            "--cross-cov-min-separation", "30", "--quiet", "--summary-json", tmp_path / "r.json")
+    assert a.returncode == 3 and b.returncode == 3, a.stderr + b.stderr   # the pick after the end, the gap
     assert "1 pick outside the smoothed span" in b.stderr
     la, _, _, ra = _read_xcov(tmp_path / "xs.csv")
     lb, _, _, rb = _read_xcov(tmp_path / "xr.csv")
@@ -386,3 +387,20 @@ def test_records_of_navd_give_the_cross_covariance_of_the_logs(tmp_path):
     for k in ra:
         assert ra[k][0] == rb[k][0]
         assert np.array_equal(ra[k][1], rb[k][1]), k
+    # both summaries (--summary-json) say so: the same counts, the same verdict
+    import json
+    sa, sb = json.load(open(tmp_path / "s.json")), json.load(open(tmp_path / "r.json"))
+    assert (sa["source"], sb["source"]) == ("logs", "records")
+    assert sa["exit_status"] == sb["exit_status"] == 3
+    assert sb["faults"] == ["1 pick outside the smoothed span (no cross-covariance)"]
+    assert any("1 pick outside the smoothed span" in f for f in sa["faults"])
+    xa, xb = sa["cross_covariance"], sb["cross_covariance"]
+    assert (xa.pop("output"), xb.pop("output")) == (str(tmp_path / "xs.csv"), str(tmp_path / "xr.csv"))
+    assert xa == xb
+    assert xa["pairs"] == len(ra) and xa["picks"] == len(ut) and xa["outside"] == 1
+    assert xa["bad_lines"] == 0 and xa["min_separation_s"] == 30
+    want = {ch: sum(1 for _ in u.nav_messages(u.read_events(tmp_path / "r.lcmlog"), ch))
+            for ch in ("NAV_DEADRECKON", "NAV_FILTERED", "NAV_SMOOTHED")}
+    assert sb["written"] == sa["written"] == want and want["NAV_SMOOTHED"] > 1500
+    assert sb["records_dir"] == str(tmp_path / "records") and sb["navd_stopped_cleanly"] is True
+    assert sb["epochs"] >= want["NAV_SMOOTHED"]
