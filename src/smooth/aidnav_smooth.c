@@ -1052,6 +1052,22 @@ static void json_str(FILE *f, const char *s)
     fputc('"', f);
 }
 
+/* The summary file (r->summary_tmp) opened and begun: exit status, fault
+ * lines, source ("logs", "records"), up to its next key.  NULL: not opened. */
+static FILE *json_begin(const run_t *r, int status, const char (*faults)[200], int nfaults,
+                        const char *source)
+{
+    FILE *f = fopen(r->summary_tmp, "w");
+    if (!f) return NULL;
+    fprintf(f, "{\n  \"exit_status\": %d,\n  \"faults\": [", status);
+    for (int i = 0; i < nfaults; i++) {
+        fputs(i ? ", " : "", f);
+        json_str(f, faults[i]);
+    }
+    fprintf(f, "],\n  \"source\": \"%s\",\n", source);
+    return f;
+}
+
 /* "written" (the NAV messages of the output log) and, with --cross-cov,
  * "cross_covariance" (the counts its summary line gives), each a line
  * ending ",\n". */
@@ -1074,14 +1090,9 @@ static void json_written_xcov(FILE *f, const run_t *r)
 static int write_records_json(run_t *r, const char *dir, const navd_meta_t *meta, uint64_t count,
                               int64_t t_last, char xl[][200], int nx, int status)
 {
-    FILE *f = fopen(r->summary_tmp, "w");
+    FILE *f = json_begin(r, status, (const char (*)[200])xl, nx, "records");
     if (!f) return -1;
-    fprintf(f, "{\n  \"exit_status\": %d,\n  \"faults\": [", status);
-    for (int i = 0; i < nx; i++) {
-        fputs(i ? ", " : "", f);
-        json_str(f, xl[i]);
-    }
-    fprintf(f, "],\n  \"source\": \"records\",\n  \"records_dir\": ");
+    fprintf(f, "  \"records_dir\": ");
     json_str(f, dir);
     fprintf(f, ",\n  \"navd_stopped_cleanly\": %s,\n  \"epochs\": %" PRIu64
             ", \"first_utime\": %" PRId64 ", \"last_utime\": %" PRId64 ",\n",
@@ -1782,15 +1793,9 @@ static void judge(const run_t *r, const smooth_merge_t *m, verdict_t *v)
 static int write_summary_json(run_t *r, const smooth_merge_t *m, const verdict_t *v,
                               int status)
 {
-    const char *tmp = r->summary_tmp;
-    FILE *f = fopen(tmp, "w");
+    FILE *f = json_begin(r, status, v->faults, v->nfaults, "logs");
     if (!f) return -1;
-    fprintf(f, "{\n  \"exit_status\": %d,\n  \"faults\": [", status);
-    for (int i = 0; i < v->nfaults; i++) {
-        fputs(i ? ", " : "", f);
-        json_str(f, v->faults[i]);
-    }
-    fprintf(f, "],\n  \"source\": \"logs\",\n  \"events\": %" PRIu64 ",\n  \"samples\": {", v->events);
+    fprintf(f, "  \"events\": %" PRIu64 ",\n  \"samples\": {", v->events);
     for (int k = 0; k < SK_N; k++)
         fprintf(f, "%s\"%s\": {\"used\": %" PRIu64 ", \"discarded\": %" PRIu64 ", \"late\": %"
                 PRIu64 ", \"refused\": %" PRIu64 "}", k ? ", " : "", smooth_kind_channel[k],
